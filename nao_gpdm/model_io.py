@@ -1,0 +1,211 @@
+"""Model files: one ``.npz`` holding everything a fitted :class:`~nao_gpdm.gpdm.GPDM` predicts from.
+
+Layout: numeric arrays as ``.npy`` members plus a member ``header``, UTF-8 JSON
+stored as a uint8 array. The header carries the format name and version, the
+package version, the model's parameters, joint names, kernel hyper-parameters,
+the reduction used (its learned state goes into ``reduction/*`` arrays),
+training metadata (data source, frames, seed, optimiser, objective history) and
+a SHA-256 of every array, so a truncated or tampered file is refused with
+:class:`ModelFileError` instead of predicting garbage. Loading never unpickles.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import os
+import zipfile
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from nao_gpdm import __version__
+from nao_gpdm.gpdm import GPDM
+from nao_gpdm.latent_kernels import DynamicsKernel, ReconstructionKernel
+
+FORMAT_NAME = "nao_gpdm.model"
+FORMAT_VERSION = 1
+
+_MODEL_ARRAYS = ("latent", "poses", "mean", "weights", "sequence_lengths", "objective_history")
+_REDUCTION_PREFIX = "reduction/"
+
+
+class ModelFileError(ValueError):
+    """A model file that cannot be loaded: not one, another format version, truncated, tampered."""
+
+
+def _digest(array: np.ndarray) -> str:
+    return hashlib.sha256(np.ascontiguousarray(array).tobytes()).hexdigest()
+
+
+def _model_params(model: GPDM) -> dict[str, Any]:
+    reduction = model.reduction if isinstance(model.reduction, str) else type(model.reduction).__name__
+    return {
+        "n_components": int(model.n_components),
+        "reduction": reduction,
+        "reduction_params": model.reduction_params,
+        "balanced": bool(model.balanced),
+        "n_outer": int(model.n_outer),
+        "n_inner": int(model.n_inner),
+        "optimizer": model.optimizer,
+        "kappa": float(model.kappa),
+        "noise_floor": float(model.noise_floor),
+        "seed": int(model.seed),
+    }
+
+
+def save_model(model: GPDM, path: str | os.PathLike, metadata: dict[str, Any] | None = None) -> Path:
+    """Write ``model`` to ``path`` (``.npz``); ``metadata`` is JSON-able training context."""
+    model._check_fitted()
+    path = Path(path)
+    arrays: dict[str, np.ndarray] = {
+        "latent": model.latent_,
+        "poses": model.poses_,
+        "mean": model.mean_,
+        "weights": model.weights_,
+        "sequence_lengths": model.sequence_lengths_.astype(np.int64),
+        "objective_history": model.objective_history_,
+    }
+    reduction_state = None
+    if getattr(model, "reduction_", None) is not None and hasattr(model.reduction_, "to_dict"):
+        state = model.reduction_.to_dict()
+        reduction_state = state["params"]
+        for name, value in state["arrays"].items():
+            arrays[_REDUCTION_PREFIX + name] = np.asarray(value)
+    header = {
+        "format": FORMAT_NAME,
+        "format_version": FORMAT_VERSION,
+        "package_version": __version__,
+        "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+        "params": _model_params(model),
+        "joint_names": list(model.joint_names_) if model.joint_names_ is not None else None,
+        "reconstruction_kernel": model.reconstruction_kernel_.as_dict(),
+        "dynamics_kernel": model.dynamics_kernel_.as_dict(),
+        "dynamics_weight": float(model.dynamics_weight_),
+        "training": {
+            "optimizer": model.optimizer_,
+            "evaluations": int(model.n_evaluations_),
+            "fit_time_s": float(model.fit_time_s_),
+            "objective_history": [float(v) for v in model.objective_history_],
+        },
+        "reduction": reduction_state,
+        "metadata": metadata or {},
+        "arrays": {
+            name: {"shape": list(a.shape), "dtype": str(a.dtype), "sha256": _digest(a)}
+            for name, a in arrays.items()
+        },
+    }
+    header_bytes = json.dumps(header, indent=1, allow_nan=False).encode("utf-8")
+    buffer = io.BytesIO()
+    np.savez(buffer, header=np.frombuffer(header_bytes, dtype=np.uint8), **arrays)
+    # Write-then-rename so a crash mid-write never leaves a half model under the real name.
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_bytes(buffer.getvalue())
+    os.replace(tmp, path)
+    return path
+
+
+def read_header(path: str | os.PathLike) -> dict[str, Any]:
+    """The JSON header of a model file (validated format name and version)."""
+    with _open(path) as archive:
+        return _header(archive, path)
+
+
+def _open(path: str | os.PathLike):
+    path = Path(path)
+    if not path.is_file():
+        raise ModelFileError(f"{path}: no such model file")
+    try:
+        return np.load(path, allow_pickle=False)
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
+        raise ModelFileError(f"{path}: not a readable model file (truncated or corrupt?): {exc}") from exc
+
+
+def _header(archive, path) -> dict[str, Any]:
+    try:
+        raw = archive["header"]
+    except KeyError:
+        raise ModelFileError(f"{path}: no header; not a nao_gpdm model file") from None
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
+        raise ModelFileError(f"{path}: header unreadable (truncated or corrupt?): {exc}") from exc
+    try:
+        header = json.loads(raw.tobytes().decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ModelFileError(f"{path}: header is not valid JSON: {exc}") from exc
+    if not isinstance(header, dict) or header.get("format") != FORMAT_NAME:
+        raise ModelFileError(f"{path}: not a nao_gpdm model file (format {header.get('format')!r})")
+    version = header.get("format_version")
+    if version != FORMAT_VERSION:
+        raise ModelFileError(
+            f"{path}: model format version {version!r}; this nao_gpdm {__version__} reads version "
+            f"{FORMAT_VERSION} - refit the model or use a matching nao_gpdm"
+        )
+    return header
+
+
+def load_model(path: str | os.PathLike) -> GPDM:
+    """Read a model file written by :func:`save_model`; ``model.metadata_`` holds its metadata."""
+    with _open(path) as archive:
+        header = _header(archive, path)
+        arrays: dict[str, np.ndarray] = {}
+        try:
+            for name, spec in header["arrays"].items():
+                array = archive[name]
+                if list(array.shape) != spec["shape"] or _digest(array) != spec["sha256"]:
+                    raise ModelFileError(f"{path}: array {name!r} does not match its checksum (tampered?)")
+                arrays[name] = array
+        except ModelFileError:
+            raise
+        except (KeyError, zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
+            raise ModelFileError(f"{path}: array missing or unreadable (truncated or corrupt?): {exc}") from exc
+    missing = [n for n in _MODEL_ARRAYS if n not in arrays]
+    if missing:
+        raise ModelFileError(f"{path}: arrays missing: {missing}")
+    try:
+        return _build(header, arrays)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ModelFileError(f"{path}: inconsistent model file: {exc}") from exc
+
+
+def _build(header: dict[str, Any], arrays: dict[str, np.ndarray]) -> GPDM:
+    params = header["params"]
+    model = GPDM(**params)
+    latent, poses = arrays["latent"], arrays["poses"]
+    lengths = arrays["sequence_lengths"].astype(int)
+    if latent.shape != (poses.shape[0], params["n_components"]) or lengths.sum() != poses.shape[0]:
+        raise ValueError("latent, poses and sequence lengths disagree in size")
+    for name, array in arrays.items():
+        if not np.all(np.isfinite(array)):
+            raise ValueError(f"array {name!r} contains NaN or inf")
+    model.joint_names_ = tuple(header["joint_names"]) if header["joint_names"] is not None else None
+    if model.joint_names_ is not None and len(model.joint_names_) != poses.shape[1]:
+        raise ValueError(f"{len(model.joint_names_)} joint names for {poses.shape[1]} joints")
+    model.latent_ = latent
+    model.poses_ = poses
+    model.mean_ = arrays["mean"]
+    model.weights_ = arrays["weights"]
+    model.sequence_lengths_ = lengths
+    model.objective_history_ = arrays["objective_history"]
+    floor = params["noise_floor"]
+    model.reconstruction_kernel_ = ReconstructionKernel(**header["reconstruction_kernel"], noise_floor=floor)
+    model.dynamics_kernel_ = DynamicsKernel(**header["dynamics_kernel"], noise_floor=floor)
+    model.dynamics_weight_ = float(header["dynamics_weight"])
+    training = header["training"]
+    model.optimizer_ = training["optimizer"]
+    model.n_evaluations_ = int(training["evaluations"])
+    model.fit_time_s_ = float(training["fit_time_s"])
+    model.reduction_ = None
+    if header.get("reduction") is not None:
+        from nao_gpdm.reduction import Reduction
+
+        reduction_arrays = {
+            name[len(_REDUCTION_PREFIX) :]: a for name, a in arrays.items() if name.startswith(_REDUCTION_PREFIX)
+        }
+        model.reduction_ = Reduction.from_dict({"params": header["reduction"], "arrays": reduction_arrays})
+    model.metadata_ = header.get("metadata", {})
+    model.header_ = header
+    model._prepare_prediction()
+    return model
