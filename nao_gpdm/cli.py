@@ -16,6 +16,7 @@ from nao_gpdm import __version__
 _COMMAND_MODULES: tuple[str, ...] = (
     "nao_gpdm.commands.synth",
     "nao_gpdm.commands.fit",
+    "nao_gpdm.commands.demo",
 )
 
 

@@ -101,6 +101,7 @@ def save_model(model: GPDM, path: str | os.PathLike, metadata: dict[str, Any] | 
     header_bytes = json.dumps(header, indent=1, allow_nan=False).encode("utf-8")
     buffer = io.BytesIO()
     np.savez(buffer, header=np.frombuffer(header_bytes, dtype=np.uint8), **arrays)
+    path.parent.mkdir(parents=True, exist_ok=True)
     # Write-then-rename so a crash mid-write never leaves a half model under the real name.
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_bytes(buffer.getvalue())

@@ -1,0 +1,84 @@
+"""Build description of nao_gpdm, an ament_python package that also installs with pip.
+
+colcon (``colcon build``) runs this file with ``egg_info build install`` and setup.cfg sends
+the executables to ``lib/nao_gpdm`` for ``ros2 run``; pip builds a wheel from it and puts
+the same executables into ``<venv>/bin``.
+"""
+
+from glob import glob
+from pathlib import Path
+from xml.etree import ElementTree
+
+from setuptools import find_packages, setup
+
+PACKAGE = "nao_gpdm"
+HERE = Path(__file__).resolve().parent
+
+# ROS node executables, one line each: ``ros2 run nao_gpdm <name>`` or ``.venv/bin/<name>``,
+# each running ``nao_gpdm.nodes.<name>:main``.
+NODE_EXECUTABLES: tuple[str, ...] = (
+    "recorder",
+    "player",
+)
+
+CONSOLE_SCRIPTS = [
+    "nao-gpdm = nao_gpdm.cli:main",
+    *(f"{name} = nao_gpdm.nodes.{name}:main" for name in NODE_EXECUTABLES),
+]
+
+# package.xml is the ROS side's source of truth for name, version and licence.
+_manifest = ElementTree.parse(HERE / "package.xml").getroot()
+_config_files = sorted(glob("config/*.yaml"))
+
+setup(
+    name=PACKAGE,
+    version=_manifest.findtext("version"),
+    description=" ".join(_manifest.findtext("description").split()),
+    license=_manifest.findtext("license"),
+    maintainer=_manifest.findtext("maintainer").strip(),
+    maintainer_email=_manifest.find("maintainer").get("email"),
+    python_requires=">=3.11",
+    # The top-level nodes/ directory is the subpackage nao_gpdm.nodes.
+    packages=[
+        *find_packages(include=[PACKAGE, f"{PACKAGE}.*"]),
+        f"{PACKAGE}.nodes",
+    ],
+    package_dir={f"{PACKAGE}.nodes": "nodes"},
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+        *([(f"share/{PACKAGE}/config", _config_files)] if _config_files else []),
+    ],
+    # Lower bounds are the versions tested (constraints.txt pins them exactly).
+    install_requires=[
+        "numpy>=2.4.6,<3",
+        "scipy>=1.17.1,<2",
+    ],
+    extras_require={
+        # rclpy and the message packages from PyPI (see ROS.md); on a ROS machine
+        # they come from the distribution instead and this extra is not used.
+        "ros": [
+            "ros-jazzy-rclpy[fastrtps]>=7.1.6,<8",
+            "ros-jazzy-common-interfaces>=5.3.6,<6",
+            "mcap>=1.6.0,<2",
+            # 0.x releases change their API between minor versions.
+            "mcap-ros2-support>=0.6.0,<0.7",
+            "rosbags>=0.11.9,<0.12",
+            "pyyaml>=6.0.4,<7",
+        ],
+        "plot": [
+            "matplotlib>=3.11.2,<4",
+        ],
+        "test": [
+            "pytest>=9.2.0,<10",
+            "scikit-learn>=1.9.1,<2",
+            # ruff's rules and formatting change between 0.x minor versions.
+            "ruff>=0.17.7,<0.18",
+            # test_package_layout runs setup.py as colcon does; no upper bound, since on a
+            # ROS machine it is the system's setuptools that runs it.
+            "setuptools>=65.5",
+        ],
+    },
+    entry_points={"console_scripts": CONSOLE_SCRIPTS},
+    zip_safe=True,
+)
