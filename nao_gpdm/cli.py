@@ -17,6 +17,8 @@ _COMMAND_MODULES: tuple[str, ...] = (
     "nao_gpdm.commands.synth",
     "nao_gpdm.commands.fit",
     "nao_gpdm.commands.demo",
+    "nao_gpdm.commands.bag",
+    "nao_gpdm.commands.import_motion",
 )
 
 

@@ -1,0 +1,319 @@
+"""Bags as training data: JointState messages -> uniformly resampled, gap-free segments.
+
+:func:`load_joint_states` reads one topic of one or more bags, maps each
+message's positions by joint name (:class:`nao_gpdm.joints.JointMapper`, so the
+Hip-YawPitch pair folds), and resamples every gap-free run of good messages
+onto a uniform grid by linear interpolation. Nothing is dropped silently: each
+message that is not used, and each gap that splits a run, is a :class:`Problem`.
+
+Time of a message: its ``header.stamp`` when non-zero, else its log (receive)
+time. A message is checked in this order and dropped at the first failure:
+decode_error, empty, length_mismatch (``name`` vs ``position``), duplicate_joint,
+missing_joint, nan (NaN/inf in a selected joint), duplicate_stamp (same time as
+the previous kept message), non_monotonic (earlier than it). A step between kept
+messages longer than ``max_gap_s`` is a ``gap`` (nothing dropped; the run ends).
+A run too short for ``min_frames`` grid points is a ``short_segment`` (its
+messages dropped). Segments never span two bags.
+
+Each segment is a :class:`nao_gpdm.motion.Motion` whose ``times`` are seconds
+since ``BagDataset.origin_ns`` (the time of the first used message), on the grid
+``t0 + k / rate_hz`` from the segment's first message to its last.
+"""
+
+from __future__ import annotations
+
+import os
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from enum import StrEnum
+from pathlib import Path
+
+import numpy as np
+
+from nao_gpdm.bag.msgdefs import deserialize_cdr
+from nao_gpdm.bag.reader import bag_info, read_messages
+from nao_gpdm.joints import JointMapper, MissingJointError
+from nao_gpdm.motion import Motion
+
+JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
+_NS = 1_000_000_000
+
+
+class ProblemKind(StrEnum):
+    """Why a message was not used (or, for ``gap``, why a segment ends)."""
+
+    DECODE_ERROR = "decode_error"
+    EMPTY = "empty"
+    LENGTH_MISMATCH = "length_mismatch"
+    DUPLICATE_JOINT = "duplicate_joint"
+    MISSING_JOINT = "missing_joint"
+    NAN = "nan"
+    DUPLICATE_STAMP = "duplicate_stamp"
+    NON_MONOTONIC = "non_monotonic"
+    GAP = "gap"
+    SHORT_SEGMENT = "short_segment"
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One finding: ``index`` is the message's position on the topic in its bag (0-based).
+
+    ``dropped`` is how many messages it cost (1 for a bad message, 0 for a gap,
+    the run length for a short segment); ``time_ns`` is the message's time
+    (stamp, else log time; log time when it could not be decoded).
+    """
+
+    kind: ProblemKind
+    bag: str
+    topic: str
+    index: int
+    time_ns: int
+    detail: str
+    dropped: int = 1
+
+    def __str__(self) -> str:
+        seconds, nanos = divmod(self.time_ns, _NS)
+        return (
+            f"{self.kind.value}: {self.bag} {self.topic} message {self.index} "
+            f"at {seconds}.{nanos:09d}: {self.detail}"
+        )
+
+
+@dataclass
+class BagDataset:
+    """The usable segments of the bags and everything that was left out, and why."""
+
+    segments: list[Motion]
+    problems: list[Problem]
+    joint_names: tuple[str, ...]
+    topic: str
+    rate_hz: float
+    message_count: int
+    used_count: int
+    origin_ns: int
+    bags: list[str] = field(default_factory=list)
+
+    @property
+    def dropped_count(self) -> int:
+        return sum(p.dropped for p in self.problems)
+
+    def problems_of(self, kind: ProblemKind | str) -> list[Problem]:
+        kind = ProblemKind(kind)
+        return [p for p in self.problems if p.kind is kind]
+
+    def summary(self, max_listed: int = 20) -> str:
+        frames = sum(s.n_frames for s in self.segments)
+        lines = [
+            f"{self.topic} from {len(self.bags)} bag(s): {self.message_count} messages, "
+            f"{self.used_count} used, {self.dropped_count} dropped; "
+            f"{len(self.segments)} segment(s), {frames} frames at {self.rate_hz:g} Hz"
+        ]
+        for k, segment in enumerate(self.segments):
+            lines.append(
+                f"  segment {k}: {segment.n_frames} frames, {segment.duration:.3f} s "
+                f"from t={segment.times[0]:.3f} s ({segment.source})"
+            )
+        if self.problems:
+            counts = Counter(p.kind.value for p in self.problems)
+            lines.append("problems: " + ", ".join(f"{n} {k}" for k, n in sorted(counts.items())))
+            for problem in self.problems[:max_listed]:
+                lines.append(f"  {problem}")
+            if len(self.problems) > max_listed:
+                lines.append(f"  ... and {len(self.problems) - max_listed} more")
+        else:
+            lines.append("problems: none")
+        return "\n".join(lines)
+
+
+@dataclass
+class _Run:
+    first_index: int
+    indices: list[int] = field(default_factory=list)
+    times_ns: list[int] = field(default_factory=list)
+    values: list[np.ndarray] = field(default_factory=list)
+
+
+def _stamp_ns(message: object, log_time_ns: int) -> int:
+    stamp = message.header.stamp  # type: ignore[attr-defined]
+    stamp_ns = int(stamp.sec) * _NS + int(stamp.nanosec)
+    return stamp_ns if stamp_ns != 0 else log_time_ns
+
+
+def _resample(run: _Run, origin_ns: int, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
+    # Integer nanoseconds relative to the origin keep full precision before the float step.
+    times = (np.asarray(run.times_ns, dtype=np.int64) - origin_ns) / _NS
+    values = np.vstack(run.values)
+    n_out = int(np.floor((times[-1] - times[0]) * rate_hz + 1e-9)) + 1
+    grid = times[0] + np.arange(n_out) / rate_hz
+    out = np.empty((n_out, values.shape[1]))
+    for j in range(values.shape[1]):
+        out[:, j] = np.interp(grid, times, values[:, j])
+    return grid, out
+
+
+def load_joint_states(
+    paths: str | os.PathLike[str] | Sequence[str | os.PathLike[str]],
+    topic: str = "/joint_states",
+    joint_names: Sequence[str] | None = None,
+    rate_hz: float = 100.0,
+    max_gap_s: float = 0.1,
+    min_frames: int = 2,
+) -> BagDataset:
+    """Read ``topic`` (sensor_msgs/JointState) of the bags into uniformly sampled segments.
+
+    ``joint_names`` None takes the names of the first usable message, in its order.
+    Raises ValueError when a bag lacks the topic or holds another type on it.
+    """
+    rate_hz = float(rate_hz)
+    if not np.isfinite(rate_hz) or rate_hz <= 0:
+        raise ValueError(f"rate_hz must be positive, got {rate_hz}")
+    max_gap_s = float(max_gap_s)
+    if not np.isfinite(max_gap_s) or max_gap_s <= 0:
+        raise ValueError(f"max_gap_s must be positive, got {max_gap_s}")
+    if isinstance(min_frames, bool) or int(min_frames) != min_frames or min_frames < 1:
+        raise ValueError(f"min_frames must be a positive integer, got {min_frames!r}")
+    if isinstance(paths, (str, os.PathLike)):
+        paths = [paths]
+    bag_paths = [Path(p) for p in paths]
+    if not bag_paths:
+        raise ValueError("no bag given")
+    names: tuple[str, ...] | None = tuple(joint_names) if joint_names is not None else None
+    if names is not None and not names:
+        raise ValueError("joint_names is empty")
+    if names is not None:
+        JointMapper(names, names)  # rejects duplicate names up front
+    max_gap_ns = int(round(max_gap_s * _NS))
+
+    problems: list[Problem] = []
+    runs: list[tuple[str, _Run]] = []
+    message_count = 0
+    for bag in bag_paths:
+        info = bag_info(bag)
+        try:
+            entry = info.topic(topic)
+        except KeyError as exc:
+            raise ValueError(str(exc).strip("'\"")) from None
+        if entry.type != JOINT_STATE_TYPE:
+            raise ValueError(f"{bag}: topic {topic} has type {entry.type}, not {JOINT_STATE_TYPE}")
+        bag_name = str(bag)
+        mappers: dict[tuple[str, ...], JointMapper] = {}
+        run: _Run | None = None
+        last_ns: int | None = None
+        last_values: np.ndarray | None = None
+
+        def report(
+            kind: ProblemKind, index: int, time_ns: int, detail: str, dropped: int = 1
+        ) -> None:
+            problems.append(Problem(kind, bag_name, topic, index, time_ns, detail, dropped))  # noqa: B023
+
+        for index, message in enumerate(read_messages(bag, topics=[topic])):
+            message_count += 1
+            try:
+                decoded = deserialize_cdr(message.data, JOINT_STATE_TYPE)
+            except Exception as exc:  # noqa: BLE001 - any undecodable payload is reported
+                detail = f"{len(message.data)} bytes do not decode as JointState: {exc}"
+                report(ProblemKind.DECODE_ERROR, index, message.log_time_ns, detail)
+                continue
+            time_ns = _stamp_ns(decoded, message.log_time_ns)
+            source_names = tuple(decoded.name)
+            positions = np.asarray(decoded.position, dtype=np.float64)
+            if not source_names and positions.size == 0:
+                report(ProblemKind.EMPTY, index, time_ns, "no names and no positions")
+                continue
+            if len(source_names) != positions.size:
+                detail = f"{len(source_names)} names but {positions.size} positions"
+                report(ProblemKind.LENGTH_MISMATCH, index, time_ns, detail)
+                continue
+            repeated = sorted(n for n, c in Counter(source_names).items() if c > 1)
+            if repeated:
+                detail = f"joint name(s) repeated: {', '.join(repeated)}"
+                report(ProblemKind.DUPLICATE_JOINT, index, time_ns, detail)
+                continue
+            if names is None:
+                names = source_names
+            mapper = mappers.get(source_names)
+            if mapper is None:
+                try:
+                    mapper = JointMapper(source_names, names)
+                except MissingJointError as exc:
+                    detail = f"missing joint(s): {', '.join(exc.missing)}"
+                    report(ProblemKind.MISSING_JOINT, index, time_ns, detail)
+                    continue
+                mappers[source_names] = mapper
+            values = mapper(positions)
+            bad = ~np.isfinite(values)
+            if bad.any():
+                joints = [f"{n}={v}" for n, v, b in zip(names, values, bad) if b]
+                report(ProblemKind.NAN, index, time_ns, "non-finite " + ", ".join(joints))
+                continue
+            if last_ns is not None and time_ns == last_ns:
+                same = last_values is not None and np.array_equal(values, last_values)
+                detail = "same stamp as the previous message" + (
+                    " (identical positions)" if same else " (different positions)"
+                )
+                report(ProblemKind.DUPLICATE_STAMP, index, time_ns, detail)
+                continue
+            if last_ns is not None and time_ns < last_ns:
+                detail = f"{(last_ns - time_ns) / 1e6:.3f} ms before the previous message"
+                report(ProblemKind.NON_MONOTONIC, index, time_ns, detail)
+                continue
+            if run is not None and last_ns is not None and time_ns - last_ns > max_gap_ns:
+                detail = (
+                    f"{(time_ns - last_ns) / 1e6:.3f} ms since the previous message "
+                    f"(max_gap_s={max_gap_s:g})"
+                )
+                report(ProblemKind.GAP, index, time_ns, detail, dropped=0)
+                runs.append((bag_name, run))
+                run = None
+            if run is None:
+                run = _Run(first_index=index)
+            run.indices.append(index)
+            run.times_ns.append(time_ns)
+            run.values.append(values)
+            last_ns, last_values = time_ns, values
+        if run is not None:
+            runs.append((bag_name, run))
+
+    kept: list[tuple[str, _Run]] = []
+    for bag_name, run in runs:
+        span_s = (run.times_ns[-1] - run.times_ns[0]) / _NS
+        n_frames = int(np.floor(span_s * rate_hz + 1e-9)) + 1
+        if n_frames < min_frames:
+            detail = (
+                f"run of {len(run.indices)} message(s) over {span_s * 1e3:.3f} ms gives "
+                f"{n_frames} frame(s) at {rate_hz:g} Hz (min_frames={min_frames})"
+            )
+            problems.append(
+                Problem(
+                    ProblemKind.SHORT_SEGMENT,
+                    bag_name,
+                    topic,
+                    run.first_index,
+                    run.times_ns[0],
+                    detail,
+                    dropped=len(run.indices),
+                )
+            )
+            continue
+        kept.append((bag_name, run))
+
+    origin_ns = kept[0][1].times_ns[0] if kept else 0
+    segments = []
+    for bag_name, run in kept:
+        grid, values = _resample(run, origin_ns, rate_hz)
+        source = f"{bag_name}:{topic}[{run.indices[0]}:{run.indices[-1] + 1}]"
+        segments.append(Motion(names or (), values, grid, source=source))
+    order = {str(b): k for k, b in reversed(list(enumerate(bag_paths)))}
+    problems.sort(key=lambda p: (order[p.bag], p.index))
+    return BagDataset(
+        segments=segments,
+        problems=problems,
+        joint_names=names or (),
+        topic=topic,
+        rate_hz=rate_hz,
+        message_count=message_count,
+        used_count=sum(len(run.indices) for _, run in kept),
+        origin_ns=origin_ns,
+        bags=[str(b) for b in bag_paths],
+    )

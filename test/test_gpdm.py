@@ -1,0 +1,225 @@
+"""GPDM objective, gradients, Algorithm 3 and prediction, against independent references."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from nao_gpdm.gpdm import GPDM, GPDMObjective, NotFittedError
+from nao_gpdm.latent_kernels import DynamicsKernel, ReconstructionKernel
+
+
+def _toy_poses(n: int = 40, m: int = 6, seed: int = 1) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0, 4 * np.pi, n)
+    base = np.c_[np.sin(t), np.cos(t), np.sin(2 * t), np.cos(3 * t), t / 10, np.sin(t) ** 2]
+    return base[:, :m] + 0.05 * rng.normal(size=(n, m))
+
+
+def _objective(lengths, weight, seed=2):
+    rng = np.random.default_rng(seed)
+    poses = _toy_poses(sum(lengths))
+    poses = poses - poses.mean(axis=0)
+    obj = GPDMObjective(
+        poses,
+        lengths,
+        3,
+        ReconstructionKernel(beta2=1.3, beta3=0.2),
+        DynamicsKernel(alpha1=0.8, alpha2=1.5, alpha3=0.3, alpha4=0.1),
+        weight,
+        kappa=3.0,
+    )
+    obj.weights = rng.uniform(0.5, 2.0, size=poses.shape[1])
+    latent = rng.normal(size=(poses.shape[0], 3))
+    return obj, latent
+
+
+def _direct_objective(obj: GPDMObjective, latent: np.ndarray) -> float:
+    """METHOD.md §3's L written out with explicit kernels, slogdet and inv."""
+    rec, dyn = obj.reconstruction_kernel.as_dict(), obj.dynamics_kernel.as_dict()
+
+    def sqdist(a, b):
+        return np.array([[np.sum((x - y) ** 2) for y in b] for x in a])
+
+    n, m = obj.poses.shape
+    d = latent.shape[1]
+    K_y = rec["beta1"] * np.exp(-sqdist(latent, latent) / (2 * rec["beta2"] ** 2)) + rec["beta3"] * np.eye(n)
+    yw = obj.poses * obj.weights
+    x_in = np.vstack([latent[s : s + k - 1] for s, k in zip(obj.first_index, np.diff([*obj.first_index, n]))])
+    x_out = np.vstack([latent[s + 1 : s + k] for s, k in zip(obj.first_index, np.diff([*obj.first_index, n]))])
+    K_x = (
+        dyn["alpha1"] * np.exp(-sqdist(x_in, x_in) / (2 * dyn["alpha2"] ** 2))
+        + dyn["alpha3"] * x_in @ x_in.T
+        + dyn["alpha4"] * np.eye(len(x_in))
+    )
+    w = obj.weights
+    value = m / 2 * np.linalg.slogdet(K_y)[1] + 0.5 * np.trace(np.linalg.inv(K_y) @ yw @ yw.T)
+    value -= n * np.sum(np.log(w))
+    value += obj.dynamics_weight * (
+        d / 2 * np.linalg.slogdet(K_x)[1] + 0.5 * np.trace(np.linalg.inv(K_x) @ x_out @ x_out.T)
+    )
+    value += 0.5 * np.sum(latent[obj.first_index] ** 2)
+    value += np.log(1 / rec["beta2"] ** 2) + np.log(rec["beta1"]) + np.log(1 / rec["beta3"])
+    value += np.log(1 / dyn["alpha2"] ** 2) + np.log(dyn["alpha1"]) + np.log(dyn["alpha3"]) + np.log(1 / dyn["alpha4"])
+    value += np.sum(w**2) / (2 * obj.kappa**2)
+    return float(value)
+
+
+CASES = [([40], 1.0), ([40], 2.0), ([15, 25], 1.0), ([12, 10, 18], 2.0)]
+
+
+@pytest.mark.parametrize(("lengths", "weight"), CASES)
+def test_objective_equals_direct_formula(lengths, weight):
+    obj, latent = _objective(lengths, weight)
+    value, _ = obj(obj.pack(latent))
+    assert value == pytest.approx(_direct_objective(obj, latent), rel=1e-10, abs=1e-8)
+
+
+@pytest.mark.parametrize(("lengths", "weight"), CASES)
+def test_gradient_matches_central_differences(lengths, weight):
+    obj, latent = _objective(lengths, weight)
+    vector = obj.pack(latent)
+    _, grad = obj(vector)
+    h = 1e-5
+    numeric = np.empty_like(vector)
+    for i in range(len(vector)):
+        step = np.zeros_like(vector)
+        step[i] = h
+        numeric[i] = (obj(vector + step)[0] - obj(vector - step)[0]) / (2 * h)
+    # Every hyper-parameter and latent coordinate, relative to the gradient's scale.
+    rel = np.abs(grad - numeric) / np.maximum(np.abs(numeric), np.max(np.abs(numeric)) * 1e-3)
+    assert np.max(rel) < 1e-5
+    n_hyper = obj.reconstruction_kernel.n_free + obj.dynamics_kernel.n_free
+    assert n_hyper == 6 and np.all(np.abs(numeric[-n_hyper:]) > 0)
+
+
+def test_weight_update_is_the_exact_minimiser():
+    obj, latent = _objective([40], 2.0)
+    vector = obj.pack(latent)
+    obj.weights = obj.optimal_weights(latent)
+    best = obj(vector)[0]
+    w_star = obj.weights.copy()
+    for m in range(len(w_star)):
+        for factor in (0.99, 1.01):
+            obj.weights = w_star.copy()
+            obj.weights[m] *= factor
+            assert obj(vector)[0] > best
+        # dL/dw_m = 0 at the minimiser (central differences in w_m).
+        h = 1e-6 * w_star[m]
+        obj.weights = w_star.copy()
+        obj.weights[m] += h
+        up = obj(vector)[0]
+        obj.weights[m] -= 2 * h
+        down = obj(vector)[0]
+        assert abs(up - down) / (2 * h) < 1e-4 * abs(best)
+
+
+def test_outer_iterations_never_increase_the_objective_and_fit_is_deterministic():
+    poses = _toy_poses(60)
+    seen = []
+    model = GPDM(reduction="pca", n_outer=8, n_inner=5, callback=seen.append).fit(poses)
+    history = model.objective_history_
+    assert len(history) == 8 and [p.iteration for p in seen] == list(range(1, 9))
+    assert np.all(np.diff(history) <= 1e-9 * np.abs(history[:-1]))
+    assert history[-1] < history[0]
+    assert model.objective() == pytest.approx(history[-1], rel=1e-9)
+    again = GPDM(reduction="pca", n_outer=8, n_inner=5).fit(poses)
+    np.testing.assert_array_equal(model.latent_, again.latent_)
+
+
+def test_several_sequences_never_pair_across_a_boundary():
+    poses = _toy_poses(60)
+    model = GPDM(reduction="pca", n_outer=2, n_inner=3).fit([poses[:25], poses[25:]])
+    assert list(model.sequence_lengths_) == [25, 35]
+    assert 24 not in model._in_index and len(model._in_index) == 58
+
+
+@pytest.fixture(scope="module")
+def fitted() -> tuple[GPDM, np.ndarray]:
+    poses = _toy_poses(50)
+    return GPDM(reduction="rbf", n_outer=5, n_inner=10).fit(poses), poses
+
+
+def test_predictions_equal_direct_gp_formulas(fitted):
+    model, _ = fitted
+    rec, dyn = model.reconstruction_kernel_, model.dynamics_kernel_
+    x = np.array([[0.3, -0.2, 0.5], [-1.0, 0.4, 0.0]])
+    X, X_in, X_out = model.latent_, model.latent_[:-1], model.latent_[1:]
+
+    def rbf(a, b, var, ls):
+        return var * np.exp(-((a[:, None, :] - b[None]) ** 2).sum(-1) / (2 * ls**2))
+
+    K_x = rbf(X_in, X_in, dyn.variance, dyn.lengthscale) + dyn.linear * X_in @ X_in.T + dyn.noise * np.eye(len(X_in))
+    k_x = rbf(X_in, x, dyn.variance, dyn.lengthscale) + dyn.linear * X_in @ x.T
+    mean, var = model.predict_next_latent(x)
+    np.testing.assert_allclose(mean, k_x.T @ np.linalg.solve(K_x, X_out), rtol=1e-8, atol=1e-10)
+    kxx = dyn.variance + dyn.linear * np.sum(x**2, 1) + dyn.noise
+    np.testing.assert_allclose(var, kxx - np.sum(k_x * np.linalg.solve(K_x, k_x), 0), rtol=1e-6)
+
+    K_y = rbf(X, X, rec.variance, rec.lengthscale) + rec.noise * np.eye(len(X))
+    k_y = rbf(X, x, rec.variance, rec.lengthscale)
+    pose, pose_var = model.latent_to_pose(x, return_var=True)
+    np.testing.assert_allclose(pose, model.mean_ + k_y.T @ np.linalg.solve(K_y, model.poses_), atol=1e-10)
+    s = rec.variance + rec.noise - np.sum(k_y * np.linalg.solve(K_y, k_y), 0)
+    np.testing.assert_allclose(pose_var, s[:, None] / model.weights_**2, rtol=1e-6)
+
+
+def test_rollout_iterates_the_dynamics_mean(fitted):
+    model, _ = fitted
+    path = model.rollout(model.latent_[0], 5)
+    assert path.shape == (6, 3)
+    for t in range(5):
+        np.testing.assert_allclose(path[t + 1], model.predict_next_latent(path[t])[0])
+
+
+@pytest.mark.parametrize("with_prior", [False, True])
+def test_inference_objective_gradient(fitted, with_prior):
+    model, poses = fitted
+    prior = (model.latent_[3] + 0.1, 0.05) if with_prior else None
+    f = model._inference_objective(poses[4] + 0.01, prior)
+    x = model.latent_[4] + np.array([0.05, -0.03, 0.02])
+    _, grad = f(x)
+    numeric = np.array([(f(x + e)[0] - f(x - e)[0]) / 2e-6 for e in np.eye(3) * 1e-6])
+    np.testing.assert_allclose(grad, numeric, rtol=1e-5, atol=1e-6 * np.abs(numeric).max())
+
+
+def test_inferred_latent_restores_the_observed_pose(fitted):
+    model, poses = fitted
+    restored = model.reconstruct()
+    for t in (0, 10, 30):
+        x = model.infer_latent(poses[t])
+        # As close as the fitted latent itself restores it (within the model's noise).
+        err = np.sqrt(np.mean((model.latent_to_pose(x) - poses[t]) ** 2))
+        assert err <= np.sqrt(np.mean((restored[t] - poses[t]) ** 2)) * 1.05 + 1e-6
+    # Filtered with the dynamics prior, the poses are restored about as well as
+    # by the fitted latent trajectory (toy noise is 0.05).
+    filtered = model.transform(poses[:10])
+    assert filtered.shape == (10, 3)
+    err = np.sqrt(np.mean((model.latent_to_pose(filtered) - poses[:10]) ** 2))
+    assert err < 1.5 * np.sqrt(np.mean((restored[:10] - poses[:10]) ** 2))
+
+
+def test_bad_input_and_parameters_give_clear_errors(fitted):
+    model, poses = fitted
+    with pytest.raises(NotFittedError):
+        GPDM().predict_next_latent(np.zeros(3))
+    bad = poses.copy()
+    bad[3, 2] = np.nan
+    with pytest.raises(ValueError, match="frame 3, joint 2"):
+        GPDM(n_outer=1).fit(bad)
+    with pytest.raises(ValueError, match="optimizer"):
+        GPDM(optimizer="SCG").fit(poses)
+    with pytest.raises(ValueError, match="n_outer"):
+        GPDM(n_outer=-1).fit(poses)
+    with pytest.raises(ValueError, match="frames"):
+        GPDM().fit(poses[:2])
+    with pytest.raises(ValueError, match="different numbers of joints"):
+        GPDM().fit([poses, poses[:, :3]])
+    with pytest.raises(ValueError, match="joints"):
+        model.infer_latent(poses[0, :3])
+    with pytest.raises(ValueError, match="NaN"):
+        model.infer_latent(np.full(poses.shape[1], np.nan))
+    with pytest.raises(ValueError, match="coordinates"):
+        model.latent_to_pose(np.zeros(2))
+    with pytest.raises(ValueError, match="k must be"):
+        model.predict_ahead(poses, 0)

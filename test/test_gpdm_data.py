@@ -1,0 +1,82 @@
+"""The model on motion data: the synthetic walk (paper protocol) and the real recordings in ../shared."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from nao_gpdm.baselines import LastPoseBaseline, LinearARBaseline, evaluate_onestep
+from nao_gpdm.evaluation import evaluate
+from nao_gpdm.gpdm import GPDM
+from nao_gpdm.joints import DEFAULT_JOINT_NAMES
+from nao_gpdm.synth import PERIODS_S, synthesize
+
+
+@pytest.fixture(scope="module")
+def walk_report():
+    """B-GPDM, RBF-HT set A, I=50, L=10, trained on frames 1-500, scored on 501-1000."""
+    poses = synthesize("walk_forward", n_frames=1000, seed=0).select(DEFAULT_JOINT_NAMES)
+    train, test = poses[:500], poses[500:]
+    model = GPDM(reduction="rbf_ht_a", balanced=True, n_outer=50, n_inner=10).fit(train, DEFAULT_JOINT_NAMES)
+    return model, train, test, evaluate(model, train, test, k=10, rollout_steps=1000)
+
+
+def test_walk_one_step_beats_last_pose_and_linear_ar(walk_report):
+    _, _, _, report = walk_report
+    p = report["prediction"]
+    assert p["onestep_rmse"] < 0.8 * p["baseline_last_pose_rmse"]
+    assert p["onestep_rmse"] < p["baseline_ar1_pca3_rmse"]
+    assert p["kstep_rmse"] < 0.5 * p["baseline_last_pose_kstep_rmse"]
+
+
+def test_walk_rollout_is_bounded_and_periodic_at_the_data_period(walk_report):
+    model, train, _, report = walk_report
+    rollout = model.latent_to_pose(model.rollout(model.latent_[-1], 1000))
+    assert np.all(np.isfinite(rollout))
+    lo, hi = train.min(axis=0), train.max(axis=0)
+    span = hi - lo
+    assert np.all(rollout >= lo - span) and np.all(rollout <= hi + span)
+    # The synthesiser's true gait period, not one measured by the code under test.
+    assert report["rollout"]["settles"]
+    assert report["rollout"]["period"] / 100.0 == pytest.approx(PERIODS_S["walk_forward"], rel=0.10)
+    assert report["rollout"]["amplitude_ratio"] > 0.5
+
+
+def test_walk_latent_is_smooth_and_restores_the_angles(walk_report):
+    _, train, _, report = walk_report
+    assert report["latent"]["smoothness"] < 0.1
+    assert report["latent"]["detached"] < 0.02
+    assert report["reconstruction"]["rmse"] < 0.2 * train.std(axis=0).mean()
+
+
+def _fit_and_score(poses: np.ndarray, names, n_train: int, n_outer: int = 20):
+    moving = poses[:n_train].std(axis=0) > 1e-6
+    poses = poses[:, moving]
+    train, test = poses[:n_train], poses[n_train:]
+    model = GPDM(reduction="rbf_ht_a", n_outer=n_outer, n_inner=10).fit(train)
+    last = LastPoseBaseline().fit(train)
+    return evaluate_onestep(model.predict_next, test), evaluate_onestep(last.predict_next, test)
+
+
+@pytest.mark.parametrize(
+    ("filename", "n_train"),
+    [("Forwards50.motion", 400), ("SideStepLeft.motion", 300), ("HandWave.motion", 300)],
+)
+def test_real_webots_motion_beats_last_pose(shared_data, filename, n_train):
+    from nao_gpdm.webots import read_webots_motion
+
+    motion = read_webots_motion(shared_data / "webots_nao" / filename).to_motion(rate_hz=100.0)
+    model_rmse, last_rmse = _fit_and_score(motion.positions, motion.joint_names, n_train)
+    assert np.isfinite(model_rmse)
+    assert model_rmse < last_rmse
+
+
+def test_real_cmu_walk_beats_last_pose(shared_data):
+    from nao_gpdm.mocap import read_amc, read_asf
+
+    skeleton = read_asf(shared_data / "cmu_mocap" / "07-walk.asf")
+    motion = read_amc(shared_data / "cmu_mocap" / "07_01.amc", skeleton)
+    # Joint angles only (the root translation is in inches and drifts with the walk).
+    keep = [i for i, n in enumerate(motion.joint_names) if not n.startswith("root_t")]
+    model_rmse, last_rmse = _fit_and_score(motion.positions[:, keep], None, 220)
+    assert model_rmse < last_rmse
