@@ -70,7 +70,9 @@ def main() -> None:
                 "s_per_eval": round(model.fit_time_s_ / max(model.n_evaluations_, 1), 5),
                 "objective": float(model.objective_history_[-1]),
                 "onestep_rmse": evaluate_onestep(model.predict_next, test),
-                "baseline_last_pose_rmse": evaluate_onestep(LastPoseBaseline().fit(train).predict_next, test),
+                "baseline_last_pose_rmse": evaluate_onestep(
+                    LastPoseBaseline().fit(train).predict_next, test
+                ),
                 "lapack_floor_s": round(floor, 3),
                 "overhead_ratio": round(wall / floor, 3),
                 "fit_overhead_ratio": round(model.fit_time_s_ / floor, 3),

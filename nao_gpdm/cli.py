@@ -19,6 +19,8 @@ _COMMAND_MODULES: tuple[str, ...] = (
     "nao_gpdm.commands.demo",
     "nao_gpdm.commands.bag",
     "nao_gpdm.commands.import_motion",
+    "nao_gpdm.commands.record",
+    "nao_gpdm.commands.play",
 )
 
 

@@ -63,7 +63,9 @@ def evaluate(
             "joints": int(train.shape[1]),
             "fit_time_s": float(model.fit_time_s_),
             "evaluations": int(model.n_evaluations_),
-            "objective": float(model.objective_history_[-1]) if len(model.objective_history_) else None,
+            "objective": float(model.objective_history_[-1])
+            if len(model.objective_history_)
+            else None,
             "optimizer": model.optimizer_,
             "balanced": bool(model.balanced),
         },

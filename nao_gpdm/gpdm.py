@@ -57,7 +57,9 @@ def as_sequences(poses: np.ndarray | Sequence[np.ndarray]) -> list[np.ndarray]:
     for i, seq in enumerate(seqs):
         arr = np.asarray(seq, dtype=float)
         if arr.ndim != 2:
-            raise ValueError(f"sequence {i}: expected a 2-D array (frames x joints), got {arr.shape}")
+            raise ValueError(
+                f"sequence {i}: expected a 2-D array (frames x joints), got {arr.shape}"
+            )
         if arr.shape[0] < 3:
             raise ValueError(f"sequence {i}: {arr.shape[0]} frames; a dynamics model needs >= 3")
         if not np.all(np.isfinite(arr)):
@@ -105,7 +107,9 @@ class GPDMObjective:
         starts = np.cumsum([0, *sequence_lengths[:-1]])
         self.first_index = starts
         # Pairs (t, t+1) inside each sequence; none crosses a boundary.
-        self.in_index = np.concatenate([np.arange(s, s + n - 1) for s, n in zip(starts, sequence_lengths)])
+        self.in_index = np.concatenate(
+            [np.arange(s, s + n - 1) for s, n in zip(starts, sequence_lengths)]
+        )
         self.out_index = self.in_index + 1
         self.weights = np.ones(self.n_joints)
         self.evaluations = 0
@@ -156,7 +160,9 @@ class GPDMObjective:
         if info != 0:
             raise np.linalg.LinAlgError(f"dpotri failed (info={info})")
         # dL/dK = weight/2 (D K^-1 - K^-1 T T^T K^-1), lower triangle, in place.
-        G = blas.dsyrk(-0.5 * weight, alpha, beta=0.5 * weight * n_cols, c=K_inv, lower=1, overwrite_c=1)
+        G = blas.dsyrk(
+            -0.5 * weight, alpha, beta=0.5 * weight * n_cols, c=K_inv, lower=1, overwrite_c=1
+        )
         return value, G, alpha
 
     def __call__(self, vector: np.ndarray) -> tuple[float, np.ndarray]:
@@ -278,7 +284,9 @@ class GPDM:
         latent = latent - latent.mean(axis=0)
         std = latent.std(axis=0)
         if np.any(std < 1e-12):
-            raise ValueError("the reduction gave a constant latent dimension; the data may not move")
+            raise ValueError(
+                "the reduction gave a constant latent dimension; the data may not move"
+            )
         return latent / std
 
     def fit(
@@ -295,7 +303,9 @@ class GPDM:
         if joint_names is not None and len(joint_names) != n_joints:
             raise ValueError(f"{len(joint_names)} joint names for {n_joints} joints")
         if n_frames <= self.n_components:
-            raise ValueError(f"{n_frames} frames is too few for {self.n_components} latent dimensions")
+            raise ValueError(
+                f"{n_frames} frames is too few for {self.n_components} latent dimensions"
+            )
         self.joint_names_ = tuple(joint_names) if joint_names is not None else None
         self.sequence_lengths_ = np.array([len(s) for s in sequences])
         self.mean_ = stacked.mean(axis=0)
@@ -306,7 +316,9 @@ class GPDM:
         else:
             latent = np.array(initial_latent, dtype=float)
             if latent.shape != (n_frames, self.n_components):
-                raise ValueError(f"initial_latent has shape {latent.shape}, expected {(n_frames, self.n_components)}")
+                raise ValueError(
+                    f"initial_latent has shape {latent.shape}, expected {(n_frames, self.n_components)}"
+                )
             self.reduction_ = None
         self.dynamics_weight_ = n_joints / self.n_components if self.balanced else 1.0
         objective = GPDMObjective(
@@ -345,7 +357,9 @@ class GPDM:
                 elapsed,
             )
             if self.callback is not None:
-                self.callback(FitProgress(iteration, self.n_outer, value, elapsed, objective.evaluations))
+                self.callback(
+                    FitProgress(iteration, self.n_outer, value, elapsed, objective.evaluations)
+                )
 
         self.latent_ = objective.unpack(vector).copy()
         self.poses_ = centred
@@ -407,7 +421,9 @@ class GPDM:
         single = arr.ndim == 1
         arr = np.atleast_2d(arr)
         if arr.shape[1] != self.n_components:
-            raise ValueError(f"latent points must have {self.n_components} coordinates, got {arr.shape[1]}")
+            raise ValueError(
+                f"latent points must have {self.n_components} coordinates, got {arr.shape[1]}"
+            )
         if not np.all(np.isfinite(arr)):
             raise ValueError("latent points contain NaN or inf")
         return arr, single
@@ -451,7 +467,9 @@ class GPDM:
     def _as_pose(self, pose: np.ndarray) -> np.ndarray:
         arr = np.asarray(pose, dtype=float)
         if arr.shape != (self.poses_.shape[1],):
-            raise ValueError(f"a pose must have {self.poses_.shape[1]} joints, got shape {arr.shape}")
+            raise ValueError(
+                f"a pose must have {self.poses_.shape[1]} joints, got shape {arr.shape}"
+            )
         if not np.all(np.isfinite(arr)):
             raise ValueError("pose contains NaN or inf")
         return arr
@@ -489,7 +507,9 @@ class GPDM:
         diff = (self.poses_ + self.mean_ - pose) * self.weights_
         return self.latent_[np.argmin(np.einsum("ij,ij->i", diff, diff))]
 
-    def infer_latent(self, pose: np.ndarray, previous_latent: np.ndarray | None = None) -> np.ndarray:
+    def infer_latent(
+        self, pose: np.ndarray, previous_latent: np.ndarray | None = None
+    ) -> np.ndarray:
         """Latent point of an observed pose (METHOD.md §3).
 
         Without ``previous_latent``: the reconstruction likelihood alone, searched
@@ -517,7 +537,8 @@ class GPDM:
             starts, prior = [mean, nearest], (mean, float(var) + self._step_variance)
         f = self._inference_objective(pose, prior)
         results = [
-            minimize(f, start, jac=True, method="L-BFGS-B", options={"maxiter": 50}) for start in starts
+            minimize(f, start, jac=True, method="L-BFGS-B", options={"maxiter": 50})
+            for start in starts
         ]
         return min(results, key=lambda r: r.fun).x
 

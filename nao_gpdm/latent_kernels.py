@@ -55,7 +55,9 @@ class LatentKernel:
     _lengthscale = 1
     _noise = -1
 
-    def __init__(self, values: dict[str, float], fixed: tuple[str, ...] = (), noise_floor=NOISE_FLOOR):
+    def __init__(
+        self, values: dict[str, float], fixed: tuple[str, ...] = (), noise_floor=NOISE_FLOOR
+    ):
         unknown = set(values) - set(self.names)
         if unknown:
             raise ValueError(f"{type(self).__name__}: unknown hyper-parameters {sorted(unknown)}")
@@ -66,7 +68,11 @@ class LatentKernel:
         self.floors = np.zeros(len(self.names))
         self.floors[self._noise] = self.noise_floor
         self.values = np.array([float(values[n]) for n in self.names])
-        bad = [n for n, v, f in zip(self.names, self.values, self.floors) if not (v > f and np.isfinite(v))]
+        bad = [
+            n
+            for n, v, f in zip(self.names, self.values, self.floors)
+            if not (v > f and np.isfinite(v))
+        ]
         if bad:
             raise ValueError(
                 f"{type(self).__name__}: hyper-parameters must be finite and above their floor: {bad}"

@@ -42,7 +42,9 @@ def _digest(array: np.ndarray) -> str:
 
 
 def _model_params(model: GPDM) -> dict[str, Any]:
-    reduction = model.reduction if isinstance(model.reduction, str) else type(model.reduction).__name__
+    reduction = (
+        model.reduction if isinstance(model.reduction, str) else type(model.reduction).__name__
+    )
     return {
         "n_components": int(model.n_components),
         "reduction": reduction,
@@ -57,7 +59,9 @@ def _model_params(model: GPDM) -> dict[str, Any]:
     }
 
 
-def save_model(model: GPDM, path: str | os.PathLike, metadata: dict[str, Any] | None = None) -> Path:
+def save_model(
+    model: GPDM, path: str | os.PathLike, metadata: dict[str, Any] | None = None
+) -> Path:
     """Write ``model`` to ``path`` (``.npz``); ``metadata`` is JSON-able training context."""
     model._check_fitted()
     path = Path(path)
@@ -122,7 +126,9 @@ def _open(path: str | os.PathLike):
     try:
         return np.load(path, allow_pickle=False)
     except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
-        raise ModelFileError(f"{path}: not a readable model file (truncated or corrupt?): {exc}") from exc
+        raise ModelFileError(
+            f"{path}: not a readable model file (truncated or corrupt?): {exc}"
+        ) from exc
 
 
 def _header(archive, path) -> dict[str, Any]:
@@ -156,12 +162,16 @@ def load_model(path: str | os.PathLike) -> GPDM:
             for name, spec in header["arrays"].items():
                 array = archive[name]
                 if list(array.shape) != spec["shape"] or _digest(array) != spec["sha256"]:
-                    raise ModelFileError(f"{path}: array {name!r} does not match its checksum (tampered?)")
+                    raise ModelFileError(
+                        f"{path}: array {name!r} does not match its checksum (tampered?)"
+                    )
                 arrays[name] = array
         except ModelFileError:
             raise
         except (KeyError, zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
-            raise ModelFileError(f"{path}: array missing or unreadable (truncated or corrupt?): {exc}") from exc
+            raise ModelFileError(
+                f"{path}: array missing or unreadable (truncated or corrupt?): {exc}"
+            ) from exc
     missing = [n for n in _MODEL_ARRAYS if n not in arrays]
     if missing:
         raise ModelFileError(f"{path}: arrays missing: {missing}")
@@ -191,7 +201,9 @@ def _build(header: dict[str, Any], arrays: dict[str, np.ndarray]) -> GPDM:
     model.sequence_lengths_ = lengths
     model.objective_history_ = arrays["objective_history"]
     floor = params["noise_floor"]
-    model.reconstruction_kernel_ = ReconstructionKernel(**header["reconstruction_kernel"], noise_floor=floor)
+    model.reconstruction_kernel_ = ReconstructionKernel(
+        **header["reconstruction_kernel"], noise_floor=floor
+    )
     model.dynamics_kernel_ = DynamicsKernel(**header["dynamics_kernel"], noise_floor=floor)
     model.dynamics_weight_ = float(header["dynamics_weight"])
     training = header["training"]
@@ -203,9 +215,13 @@ def _build(header: dict[str, Any], arrays: dict[str, np.ndarray]) -> GPDM:
         from nao_gpdm.reduction import Reduction
 
         reduction_arrays = {
-            name[len(_REDUCTION_PREFIX) :]: a for name, a in arrays.items() if name.startswith(_REDUCTION_PREFIX)
+            name[len(_REDUCTION_PREFIX) :]: a
+            for name, a in arrays.items()
+            if name.startswith(_REDUCTION_PREFIX)
         }
-        model.reduction_ = Reduction.from_dict({"params": header["reduction"], "arrays": reduction_arrays})
+        model.reduction_ = Reduction.from_dict(
+            {"params": header["reduction"], "arrays": reduction_arrays}
+        )
     model.metadata_ = header.get("metadata", {})
     model.header_ = header
     model._prepare_prediction()

@@ -43,7 +43,9 @@ def save_motion(motion: Motion, path: str | os.PathLike) -> Path:
     return path
 
 
-def load_motion(path: str | os.PathLike, topic: str = "/joint_states", rate_hz: float = 100.0) -> Motion:
+def load_motion(
+    path: str | os.PathLike, topic: str = "/joint_states", rate_hz: float = 100.0
+) -> Motion:
     """A motion from ``.npz``/``.csv`` (as :func:`save_motion` writes), Webots ``.motion``,
     or a rosbag2 directory (the longest clean segment of ``topic``, resampled to ``rate_hz``)."""
     path = Path(path)
@@ -78,7 +80,9 @@ def load_motion(path: str | os.PathLike, topic: str = "/joint_states", rate_hz: 
         from nao_gpdm.webots import read_webots_motion
 
         return read_webots_motion(path).to_motion(rate_hz=rate_hz)
-    raise ValueError(f"{path}: unknown motion file type; expected {MOTION_SUFFIXES} or a bag directory")
+    raise ValueError(
+        f"{path}: unknown motion file type; expected {MOTION_SUFFIXES} or a bag directory"
+    )
 
 
 def _load_bag(path: Path, topic: str, rate_hz: float) -> Motion:

@@ -43,10 +43,16 @@ def _direct_objective(obj: GPDMObjective, latent: np.ndarray) -> float:
 
     n, m = obj.poses.shape
     d = latent.shape[1]
-    K_y = rec["beta1"] * np.exp(-sqdist(latent, latent) / (2 * rec["beta2"] ** 2)) + rec["beta3"] * np.eye(n)
+    K_y = rec["beta1"] * np.exp(-sqdist(latent, latent) / (2 * rec["beta2"] ** 2)) + rec[
+        "beta3"
+    ] * np.eye(n)
     yw = obj.poses * obj.weights
-    x_in = np.vstack([latent[s : s + k - 1] for s, k in zip(obj.first_index, np.diff([*obj.first_index, n]))])
-    x_out = np.vstack([latent[s + 1 : s + k] for s, k in zip(obj.first_index, np.diff([*obj.first_index, n]))])
+    x_in = np.vstack(
+        [latent[s : s + k - 1] for s, k in zip(obj.first_index, np.diff([*obj.first_index, n]))]
+    )
+    x_out = np.vstack(
+        [latent[s + 1 : s + k] for s, k in zip(obj.first_index, np.diff([*obj.first_index, n]))]
+    )
     K_x = (
         dyn["alpha1"] * np.exp(-sqdist(x_in, x_in) / (2 * dyn["alpha2"] ** 2))
         + dyn["alpha3"] * x_in @ x_in.T
@@ -60,7 +66,12 @@ def _direct_objective(obj: GPDMObjective, latent: np.ndarray) -> float:
     )
     value += 0.5 * np.sum(latent[obj.first_index] ** 2)
     value += np.log(1 / rec["beta2"] ** 2) + np.log(rec["beta1"]) + np.log(1 / rec["beta3"])
-    value += np.log(1 / dyn["alpha2"] ** 2) + np.log(dyn["alpha1"]) + np.log(dyn["alpha3"]) + np.log(1 / dyn["alpha4"])
+    value += (
+        np.log(1 / dyn["alpha2"] ** 2)
+        + np.log(dyn["alpha1"])
+        + np.log(dyn["alpha3"])
+        + np.log(1 / dyn["alpha4"])
+    )
     value += np.sum(w**2) / (2 * obj.kappa**2)
     return float(value)
 
@@ -149,7 +160,11 @@ def test_predictions_equal_direct_gp_formulas(fitted):
     def rbf(a, b, var, ls):
         return var * np.exp(-((a[:, None, :] - b[None]) ** 2).sum(-1) / (2 * ls**2))
 
-    K_x = rbf(X_in, X_in, dyn.variance, dyn.lengthscale) + dyn.linear * X_in @ X_in.T + dyn.noise * np.eye(len(X_in))
+    K_x = (
+        rbf(X_in, X_in, dyn.variance, dyn.lengthscale)
+        + dyn.linear * X_in @ X_in.T
+        + dyn.noise * np.eye(len(X_in))
+    )
     k_x = rbf(X_in, x, dyn.variance, dyn.lengthscale) + dyn.linear * X_in @ x.T
     mean, var = model.predict_next_latent(x)
     np.testing.assert_allclose(mean, k_x.T @ np.linalg.solve(K_x, X_out), rtol=1e-8, atol=1e-10)
@@ -159,7 +174,9 @@ def test_predictions_equal_direct_gp_formulas(fitted):
     K_y = rbf(X, X, rec.variance, rec.lengthscale) + rec.noise * np.eye(len(X))
     k_y = rbf(X, x, rec.variance, rec.lengthscale)
     pose, pose_var = model.latent_to_pose(x, return_var=True)
-    np.testing.assert_allclose(pose, model.mean_ + k_y.T @ np.linalg.solve(K_y, model.poses_), atol=1e-10)
+    np.testing.assert_allclose(
+        pose, model.mean_ + k_y.T @ np.linalg.solve(K_y, model.poses_), atol=1e-10
+    )
     s = rec.variance + rec.noise - np.sum(k_y * np.linalg.solve(K_y, k_y), 0)
     np.testing.assert_allclose(pose_var, s[:, None] / model.weights_**2, rtol=1e-6)
 

@@ -16,7 +16,9 @@ from nao_gpdm.model_io import FORMAT_VERSION, ModelFileError, load_model, read_h
 def model() -> tuple[GPDM, np.ndarray]:
     t = np.linspace(0, 6 * np.pi, 60)
     rng = np.random.default_rng(0)
-    poses = np.c_[np.sin(t), np.cos(t), np.sin(2 * t), 0.5 * np.cos(t) ** 2] + 0.01 * rng.normal(size=(60, 4))
+    poses = np.c_[np.sin(t), np.cos(t), np.sin(2 * t), 0.5 * np.cos(t) ** 2] + 0.01 * rng.normal(
+        size=(60, 4)
+    )
     names = ("HeadYaw", "HeadPitch", "LKneePitch", "RKneePitch")
     return GPDM(reduction="rbf_ht_b", n_outer=3, n_inner=5).fit(poses, names), poses
 
@@ -34,7 +36,9 @@ def test_round_trip_gives_identical_predictions(model, tmp_path):
     np.testing.assert_array_equal(loaded.predict_next(poses[:20]), fitted.predict_next(poses[:20]))
     np.testing.assert_array_equal(loaded.rollout(x[0], 10), fitted.rollout(x[0], 10))
     # The reduction's learned state comes back too and projects identically.
-    np.testing.assert_allclose(loaded.reduction_.transform(poses), fitted.reduction_.transform(poses))
+    np.testing.assert_allclose(
+        loaded.reduction_.transform(poses), fitted.reduction_.transform(poses)
+    )
     header = read_header(path)
     assert header["format_version"] == FORMAT_VERSION
     assert header["params"]["reduction"] == "rbf_ht_b"

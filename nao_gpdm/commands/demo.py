@@ -21,7 +21,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="fit and score the three shipped motions; write demo_output/",
         description=__doc__.splitlines()[0],
     )
-    parser.add_argument("--out", type=Path, default=Path("demo_output"), help="report folder (default: demo_output)")
+    parser.add_argument(
+        "--out", type=Path, default=Path("demo_output"), help="report folder (default: demo_output)"
+    )
     add_model_arguments(parser)
     parser.set_defaults(func=run)
 
@@ -37,10 +39,15 @@ def run(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     for name in MOTIONS:
         motion = synthesize(name, n_frames=1000, seed=args.seed)
-        print(f"== {name}: fitting {args.reduction} -> {args.model} on frames 1-{args.train_frames} ...", flush=True)
+        print(
+            f"== {name}: fitting {args.reduction} -> {args.model} on frames 1-{args.train_frames} ...",
+            flush=True,
+        )
         model, train, test, _ = fit_motion(motion, args, name)
         report = evaluate(model, train, test)
-        save_model(model, args.out / f"{name}.npz", metadata={"source": f"synth:{name}:seed={args.seed}"})
+        save_model(
+            model, args.out / f"{name}.npz", metadata={"source": f"synth:{name}:seed={args.seed}"}
+        )
         write_report(args.out, name, model, train, report, motion.rate_hz)
         print(format_report(name, report), flush=True)
         summary[name] = report

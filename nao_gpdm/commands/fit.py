@@ -17,20 +17,39 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     from nao_gpdm.reduction import REDUCTION_NAMES
 
     group = parser.add_argument_group("model")
-    group.add_argument("--joints", default="default",
-                       help="'default' (the paper's 23), 'all' (every channel in the file) or a comma list")
-    group.add_argument("--train-frames", type=int, default=500,
-                       help="frames from the start used to fit; the rest is held out (default: 500)")
-    group.add_argument("--reduction", choices=REDUCTION_NAMES, default="rbf_ht_a",
-                       help="initialisation of the latent space (default: rbf_ht_a)")
+    group.add_argument(
+        "--joints",
+        default="default",
+        help="'default' (the paper's 23), 'all' (every channel in the file) or a comma list",
+    )
+    group.add_argument(
+        "--train-frames",
+        type=int,
+        default=500,
+        help="frames from the start used to fit; the rest is held out (default: 500)",
+    )
+    group.add_argument(
+        "--reduction",
+        choices=REDUCTION_NAMES,
+        default="rbf_ht_a",
+        help="initialisation of the latent space (default: rbf_ht_a)",
+    )
     group.add_argument("--dims", type=int, default=3, help="latent dimension (default: 3)")
     group.add_argument("--model", choices=("bgpdm", "gpdm"), default="bgpdm", help="default: bgpdm")
-    group.add_argument("--iterations", "-I", type=int, default=50, help="outer iterations I (default: 50)")
-    group.add_argument("--inner", "-L", type=int, default=10, help="optimiser steps per iteration L (default: 10)")
+    group.add_argument(
+        "--iterations", "-I", type=int, default=50, help="outer iterations I (default: 50)"
+    )
+    group.add_argument(
+        "--inner", "-L", type=int, default=10, help="optimiser steps per iteration L (default: 10)"
+    )
     group.add_argument("--optimizer", choices=OPTIMIZERS, default="L-BFGS-B")
     group.add_argument("--seed", type=int, default=0)
-    group.add_argument("--topic", default="/joint_states", help="JointState topic when the input is a bag")
-    group.add_argument("--rate", type=float, default=100.0, help="resampling rate for bags/.motion (Hz)")
+    group.add_argument(
+        "--topic", default="/joint_states", help="JointState topic when the input is a bag"
+    )
+    group.add_argument(
+        "--rate", type=float, default=100.0, help="resampling rate for bags/.motion (Hz)"
+    )
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -40,10 +59,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Fit a kernel-PCA-initialised (B-)GPDM and report METHOD.md §4 metrics "
         "on the held-out frames against the last-pose and AR(1) baselines.",
     )
-    parser.add_argument("input", type=Path, help="motion file (.npz, .csv, .motion) or bag directory")
+    parser.add_argument(
+        "input", type=Path, help="motion file (.npz, .csv, .motion) or bag directory"
+    )
     add_model_arguments(parser)
     parser.add_argument("--out", type=Path, help="write the model file here (.npz)")
-    parser.add_argument("--report", type=Path, help="write metrics.json and PNG figures into this directory")
+    parser.add_argument(
+        "--report", type=Path, help="write metrics.json and PNG figures into this directory"
+    )
     parser.add_argument("--json", action="store_true", help="print the metrics as JSON")
     parser.set_defaults(func=run)
 
@@ -54,15 +77,21 @@ def select_joints(motion, spec: str) -> tuple[str, ...]:
     if spec == "all":
         return motion.joint_names
     if spec == "default":
-        present = set(motion.joint_names) | ({"LHipYawPitch"} if "RHipYawPitch" in motion.joint_names else set())
+        present = set(motion.joint_names) | (
+            {"LHipYawPitch"} if "RHipYawPitch" in motion.joint_names else set()
+        )
         names = tuple(n for n in DEFAULT_JOINT_NAMES if n in present)
         if len(names) < len(DEFAULT_JOINT_NAMES):
-            log.info("using the %d of the 23 default joints present in %s", len(names), motion.source)
+            log.info(
+                "using the %d of the 23 default joints present in %s", len(names), motion.source
+            )
         return names
     return tuple(n.strip() for n in spec.split(",") if n.strip())
 
 
-def fit_motion(motion, args: argparse.Namespace, source: str = "") -> tuple[Any, Any, Any, tuple[str, ...]]:
+def fit_motion(
+    motion, args: argparse.Namespace, source: str = ""
+) -> tuple[Any, Any, Any, tuple[str, ...]]:
     """Fit per ``args`` (see :func:`add_model_arguments`); returns model, train, test, joint names."""
     from nao_gpdm.gpdm import GPDM
 
@@ -93,7 +122,9 @@ def fit_motion(motion, args: argparse.Namespace, source: str = "") -> tuple[Any,
     return model, train, (test if len(test) > 2 else None), joint_names
 
 
-def write_report(directory: Path, name: str, model, train, report: dict, rate_hz: float) -> list[Path]:
+def write_report(
+    directory: Path, name: str, model, train, report: dict, rate_hz: float
+) -> list[Path]:
     """metrics JSON and the paper-style figures, if matplotlib is there."""
     import numpy as np
 
@@ -104,16 +135,29 @@ def write_report(directory: Path, name: str, model, train, report: dict, rate_hz
         from nao_gpdm import plotting
 
         times = np.arange(len(train)) / rate_hz
-        written.append(plotting.plot_latent_3d(
-            model.latent_, directory / f"{name}_latent.png", title=f"{name}: B-GPDM latent trajectory"
-            if model.balanced else f"{name}: GPDM latent trajectory",
-            overlay=model.rollout(model.latent_[-1], 300),
-        ))
-        written.append(plotting.plot_joint_traces(
-            times, train, model.reconstruct(), list(model.joint_names_),
-            path=directory / f"{name}_joints.png", title=f"{name}: recorded vs restored",
-        ))
-        written.append(plotting.plot_objective(model.objective_history_, directory / f"{name}_objective.png"))
+        written.append(
+            plotting.plot_latent_3d(
+                model.latent_,
+                directory / f"{name}_latent.png",
+                title=f"{name}: B-GPDM latent trajectory"
+                if model.balanced
+                else f"{name}: GPDM latent trajectory",
+                overlay=model.rollout(model.latent_[-1], 300),
+            )
+        )
+        written.append(
+            plotting.plot_joint_traces(
+                times,
+                train,
+                model.reconstruct(),
+                list(model.joint_names_),
+                path=directory / f"{name}_joints.png",
+                title=f"{name}: recorded vs restored",
+            )
+        )
+        written.append(
+            plotting.plot_objective(model.objective_history_, directory / f"{name}_objective.png")
+        )
     except ImportError as exc:
         log.warning("figures skipped (%s); install the 'plot' extra for them", exc)
     return written
@@ -153,10 +197,16 @@ def run(args: argparse.Namespace) -> int:
     report = evaluate(model, train, test)
     name = args.input.stem or args.input.name
     if args.out:
-        save_model(model, args.out, metadata={
-            "source": str(args.input), "train_frames": int(len(train)), "rate_hz": float(motion.rate_hz),
-            "reduction": args.reduction,
-        })
+        save_model(
+            model,
+            args.out,
+            metadata={
+                "source": str(args.input),
+                "train_frames": int(len(train)),
+                "rate_hz": float(motion.rate_hz),
+                "reduction": args.reduction,
+            },
+        )
         print(f"model written to {args.out}")
     if args.report:
         for path in write_report(args.report, name, model, train, report, motion.rate_hz):

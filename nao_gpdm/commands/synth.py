@@ -15,13 +15,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Write synthetic NAO motions (26 joints, 100 Hz) as motion files.",
     )
     parser.add_argument(
-        "motions", nargs="*", metavar="MOTION", help=f"one or more of {', '.join(MOTIONS)} (default: all)"
+        "motions",
+        nargs="*",
+        metavar="MOTION",
+        help=f"one or more of {', '.join(MOTIONS)} (default: all)",
     )
     parser.add_argument("--out", type=Path, default=Path("."), help="output directory (default: .)")
-    parser.add_argument("--frames", type=int, default=1000, help="frames per motion (default: 1000)")
-    parser.add_argument("--rate", type=float, default=100.0, help="sample rate in Hz (default: 100)")
+    parser.add_argument(
+        "--frames", type=int, default=1000, help="frames per motion (default: 1000)"
+    )
+    parser.add_argument(
+        "--rate", type=float, default=100.0, help="sample rate in Hz (default: 100)"
+    )
     parser.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
-    parser.add_argument("--format", choices=("npz", "csv"), default="npz", help="file type (default: npz)")
+    parser.add_argument(
+        "--format", choices=("npz", "csv"), default="npz", help="file type (default: npz)"
+    )
     parser.set_defaults(func=run)
 
 
@@ -36,5 +45,7 @@ def run(args: argparse.Namespace) -> int:
     for name in args.motions or MOTIONS:
         motion = synthesize(name, n_frames=args.frames, rate_hz=args.rate, seed=args.seed)
         path = save_motion(motion, args.out / f"{name}.{args.format}")
-        print(f"{path}: {motion.n_frames} frames x {len(motion.joint_names)} joints at {args.rate:g} Hz")
+        print(
+            f"{path}: {motion.n_frames} frames x {len(motion.joint_names)} joints at {args.rate:g} Hz"
+        )
     return 0
