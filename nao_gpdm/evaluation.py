@@ -6,6 +6,7 @@ tests report, so every number in a report is computed one way.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -13,6 +14,10 @@ import numpy as np
 from nao_gpdm import metrics
 from nao_gpdm.baselines import LastPoseBaseline, LinearARBaseline, evaluate_kstep, evaluate_onestep
 from nao_gpdm.gpdm import GPDM
+
+#: How held-out predictions are computed: the online filter's Newton solver, or the
+#: scipy reference solver of the same objective.
+PREDICTION_METHODS: tuple[str, ...] = ("filter", "reference")
 
 
 def _safe(fn, *args) -> float:
@@ -84,3 +89,70 @@ def evaluate(
             "baseline_ar1_pca3_kstep_rmse": evaluate_kstep(linear.predict_ahead, test, k),
         }
     return report
+
+
+def _filter_predictions(model: Any, poses: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """One causal pass of :class:`LatentFilter` over ``poses``: row t of the first array
+    predicts frame t+1, row t of the second frame t+k, both from frames <= t."""
+    from nao_gpdm.online import LatentFilter
+
+    latent_filter = LatentFilter(model, horizon=k)
+    one_step, k_step = [], []
+    for pose in poses[:-1]:
+        step = latent_filter.step(pose)
+        one_step.append(step.next_pose)
+        k_step.append(step.horizon[k - 1])
+    return np.array(one_step), np.array(k_step[: max(len(poses) - k, 0)])
+
+
+def _precomputed(predictions: np.ndarray) -> Callable[..., np.ndarray]:
+    """A predictor for :func:`nao_gpdm.baselines.evaluate_kstep` that returns rows
+    computed by one causal pass (valid because row t used frames <= t only)."""
+
+    def predict(inputs: np.ndarray, *_: Any) -> np.ndarray:
+        if len(inputs) > len(predictions):
+            raise ValueError(f"{len(inputs)} inputs, {len(predictions)} predictions")
+        return predictions[: len(inputs)]
+
+    return predict
+
+
+def held_out_prediction(
+    model: Any, train: np.ndarray, test: np.ndarray, k: int, method: str = "filter"
+) -> dict[str, Any]:
+    """One- and ``k``-step joint-space RMSE on ``test`` with the baselines: the keys of
+    :func:`evaluate`'s ``prediction`` plus ``method``.
+
+    ``method`` is one of :data:`PREDICTION_METHODS`. The RMSEs go through
+    :func:`nao_gpdm.baselines.evaluate_onestep` / ``evaluate_kstep`` either way, so
+    the protocol (row t predicts t+k from frames <= t) is the same.
+    """
+    from nao_gpdm.baselines import (
+        LastPoseBaseline,
+        LinearARBaseline,
+        evaluate_kstep,
+        evaluate_onestep,
+    )
+
+    if method == "reference":
+        onestep = evaluate_onestep(model.predict_next, test)
+        kstep = evaluate_kstep(model.predict_ahead, test, k)
+    elif method == "filter":
+        one, ahead = _filter_predictions(model, test, k)
+        onestep = evaluate_onestep(_precomputed(one), test)
+        kstep = evaluate_kstep(_precomputed(ahead), test, k)
+    else:
+        raise ValueError(f"method must be one of {PREDICTION_METHODS}, got {method!r}")
+    last = LastPoseBaseline().fit(train)
+    linear = LinearARBaseline().fit(train)
+    return {
+        "method": method,
+        "test_frames": int(test.shape[0]),
+        "k": int(k),
+        "onestep_rmse": onestep,
+        "kstep_rmse": kstep,
+        "baseline_last_pose_rmse": evaluate_onestep(last.predict_next, test),
+        "baseline_last_pose_kstep_rmse": evaluate_kstep(last.predict_ahead, test, k),
+        "baseline_ar1_pca3_rmse": evaluate_onestep(linear.predict_next, test),
+        "baseline_ar1_pca3_kstep_rmse": evaluate_kstep(linear.predict_ahead, test, k),
+    }

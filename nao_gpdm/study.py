@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from nao_gpdm import metrics
+from nao_gpdm.evaluation import PREDICTION_METHODS, held_out_prediction
 from nao_gpdm.motion import Motion
 from nao_gpdm.parallel import blas_threads, one_blas_thread, single_threaded_pool
 from nao_gpdm.reduction import REDUCTION_NAMES
@@ -98,7 +99,6 @@ MOVING_FRACTION = 0.05
 #: gives the one-step and the k-step prediction of every frame at once; ``reference``
 #: is :func:`nao_gpdm.evaluation.evaluate`'s path (:meth:`GPDM.predict_next` and
 #: :meth:`GPDM.predict_ahead`, which filter the frames once for each horizon).
-PREDICTION_METHODS: tuple[str, ...] = ("filter", "reference")
 
 #: The paper's claims, as the issue states them; :func:`evaluate_claims` tests each.
 CLAIMS: tuple[str, ...] = (
@@ -369,73 +369,6 @@ def run_configuration(task: ConfigurationTask) -> dict[str, Any]:
         result.update(status="failed", error=_error_text(exc), traceback=traceback.format_exc())
     result["wall_time_s"] = time.perf_counter() - start
     return result
-
-
-def _filter_predictions(model: Any, poses: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """One causal pass of :class:`LatentFilter` over ``poses``: row t of the first array
-    predicts frame t+1, row t of the second frame t+k, both from frames <= t."""
-    from nao_gpdm.online import LatentFilter
-
-    latent_filter = LatentFilter(model, horizon=k)
-    one_step, k_step = [], []
-    for pose in poses[:-1]:
-        step = latent_filter.step(pose)
-        one_step.append(step.next_pose)
-        k_step.append(step.horizon[k - 1])
-    return np.array(one_step), np.array(k_step[: max(len(poses) - k, 0)])
-
-
-def _precomputed(predictions: np.ndarray) -> Callable[..., np.ndarray]:
-    """A predictor for :func:`nao_gpdm.baselines.evaluate_kstep` that returns rows
-    computed by one causal pass (valid because row t used frames <= t only)."""
-
-    def predict(inputs: np.ndarray, *_: Any) -> np.ndarray:
-        if len(inputs) > len(predictions):
-            raise ValueError(f"{len(inputs)} inputs, {len(predictions)} predictions")
-        return predictions[: len(inputs)]
-
-    return predict
-
-
-def held_out_prediction(
-    model: Any, train: np.ndarray, test: np.ndarray, k: int, method: str = "filter"
-) -> dict[str, Any]:
-    """One- and ``k``-step joint-space RMSE on ``test`` with the baselines: the keys of
-    :func:`nao_gpdm.evaluation.evaluate`'s ``prediction`` plus ``method``.
-
-    ``method`` is one of :data:`PREDICTION_METHODS`. The RMSEs go through
-    :func:`nao_gpdm.baselines.evaluate_onestep` / ``evaluate_kstep`` either way, so
-    the protocol (row t predicts t+k from frames <= t) is the same.
-    """
-    from nao_gpdm.baselines import (
-        LastPoseBaseline,
-        LinearARBaseline,
-        evaluate_kstep,
-        evaluate_onestep,
-    )
-
-    if method == "reference":
-        onestep = evaluate_onestep(model.predict_next, test)
-        kstep = evaluate_kstep(model.predict_ahead, test, k)
-    elif method == "filter":
-        one, ahead = _filter_predictions(model, test, k)
-        onestep = evaluate_onestep(_precomputed(one), test)
-        kstep = evaluate_kstep(_precomputed(ahead), test, k)
-    else:
-        raise ValueError(f"method must be one of {PREDICTION_METHODS}, got {method!r}")
-    last = LastPoseBaseline().fit(train)
-    linear = LinearARBaseline().fit(train)
-    return {
-        "method": method,
-        "test_frames": int(test.shape[0]),
-        "k": int(k),
-        "onestep_rmse": onestep,
-        "kstep_rmse": kstep,
-        "baseline_last_pose_rmse": evaluate_onestep(last.predict_next, test),
-        "baseline_last_pose_kstep_rmse": evaluate_kstep(last.predict_ahead, test, k),
-        "baseline_ar1_pca3_rmse": evaluate_onestep(linear.predict_next, test),
-        "baseline_ar1_pca3_kstep_rmse": evaluate_kstep(linear.predict_ahead, test, k),
-    }
 
 
 def _duration(seconds: float) -> str:

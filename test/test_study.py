@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from nao_gpdm import metrics
-from nao_gpdm import study as study_module
+from nao_gpdm import evaluation
 from nao_gpdm.cli import main
 from nao_gpdm.motion_files import load_motion, save_motion
 from nao_gpdm.study import (
@@ -289,7 +289,7 @@ def test_filter_prediction_rows_are_causal_and_aligned(small_model: tuple) -> No
             step = latent_filter.step(pose)
         rows[t] = step.horizon[k - 1]
     report = held_out_prediction(model, train, test, k, "filter")
-    _, ahead = study_module._filter_predictions(model, test, k)
+    _, ahead = evaluation._filter_predictions(model, test, k)
     assert ahead.shape == (len(test) - k, test.shape[1])
     for t, row in rows.items():
         np.testing.assert_allclose(ahead[t], row, rtol=1e-12, atol=1e-12)
