@@ -18,6 +18,7 @@ from nao_gpdm.gpdm import GPDM
 #: How held-out predictions are computed: the online filter's Newton solver, or the
 #: scipy reference solver of the same objective.
 PREDICTION_METHODS: tuple[str, ...] = ("filter", "reference")
+_SOLVERS = {"filter": "newton", "reference": "scipy"}
 
 
 def _safe(fn, *args) -> float:
@@ -40,8 +41,7 @@ def evaluate(
 
     Returns a JSON-able dict: ``latent`` (smoothness, crowding, detached),
     ``reconstruction`` (RMSE and range ratio per joint), ``rollout``, ``training``
-    and, with ``test``, ``prediction`` (one- and ``k``-step RMSE of the model and
-    of the last-pose and PCA-3 AR(1) baselines).
+    and, with ``test``, ``prediction`` (:func:`held_out_prediction`).
     """
     latent = model.latent_
     restored = model.reconstruct()
@@ -76,33 +76,18 @@ def evaluate(
         },
     }
     if test is not None:
-        last = LastPoseBaseline().fit(train)
-        linear = LinearARBaseline().fit(train)
-        report["prediction"] = {
-            "test_frames": int(test.shape[0]),
-            "k": int(k),
-            "onestep_rmse": evaluate_onestep(model.predict_next, test),
-            "kstep_rmse": evaluate_kstep(model.predict_ahead, test, k),
-            "baseline_last_pose_rmse": evaluate_onestep(last.predict_next, test),
-            "baseline_last_pose_kstep_rmse": evaluate_kstep(last.predict_ahead, test, k),
-            "baseline_ar1_pca3_rmse": evaluate_onestep(linear.predict_next, test),
-            "baseline_ar1_pca3_kstep_rmse": evaluate_kstep(linear.predict_ahead, test, k),
-        }
+        report["prediction"] = held_out_prediction(model, train, test, k)
     return report
 
 
-def _filter_predictions(model: Any, poses: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """One causal pass of :class:`LatentFilter` over ``poses``: row t of the first array
-    predicts frame t+1, row t of the second frame t+k, both from frames <= t."""
-    from nao_gpdm.online import LatentFilter
-
-    latent_filter = LatentFilter(model, horizon=k)
-    one_step, k_step = [], []
-    for pose in poses[:-1]:
-        step = latent_filter.step(pose)
-        one_step.append(step.next_pose)
-        k_step.append(step.horizon[k - 1])
-    return np.array(one_step), np.array(k_step[: max(len(poses) - k, 0)])
+def causal_predictions(
+    model: GPDM, poses: np.ndarray, k: int, solver: str = "newton"
+) -> tuple[np.ndarray, np.ndarray]:
+    """One causal pass of the online filter over ``poses``
+    (:meth:`GPDM.predict_horizons`): row t of the first array predicts frame t+1, row
+    t of the second frame t+k, both from frames <= t (rows with a target only)."""
+    ahead = model.predict_horizons(poses[:-1], sorted({1, int(k)}), solver=solver)
+    return ahead[1], ahead[int(k)][: max(len(poses) - int(k), 0)]
 
 
 def _precomputed(predictions: np.ndarray) -> Callable[..., np.ndarray]:
@@ -123,26 +108,19 @@ def held_out_prediction(
     """One- and ``k``-step joint-space RMSE on ``test`` with the baselines: the keys of
     :func:`evaluate`'s ``prediction`` plus ``method``.
 
-    ``method`` is one of :data:`PREDICTION_METHODS`. The RMSEs go through
-    :func:`nao_gpdm.baselines.evaluate_onestep` / ``evaluate_kstep`` either way, so
-    the protocol (row t predicts t+k from frames <= t) is the same.
+    ``method`` is one of :data:`PREDICTION_METHODS`: the online filter with its
+    Newton solver (``"filter"``) or with the scipy reference solver
+    (``"reference"``); both through :func:`causal_predictions`, the predictor's own
+    computation. The RMSEs go through :func:`nao_gpdm.baselines.evaluate_onestep` /
+    ``evaluate_kstep``, so the protocol (row t predicts t+k from frames <= t) is
+    the baselines'.
     """
-    from nao_gpdm.baselines import (
-        LastPoseBaseline,
-        LinearARBaseline,
-        evaluate_kstep,
-        evaluate_onestep,
-    )
 
-    if method == "reference":
-        onestep = evaluate_onestep(model.predict_next, test)
-        kstep = evaluate_kstep(model.predict_ahead, test, k)
-    elif method == "filter":
-        one, ahead = _filter_predictions(model, test, k)
-        onestep = evaluate_onestep(_precomputed(one), test)
-        kstep = evaluate_kstep(_precomputed(ahead), test, k)
-    else:
+    if method not in PREDICTION_METHODS:
         raise ValueError(f"method must be one of {PREDICTION_METHODS}, got {method!r}")
+    one, ahead = causal_predictions(model, test, k, _SOLVERS[method])
+    onestep = evaluate_onestep(_precomputed(one), test)
+    kstep = evaluate_kstep(_precomputed(ahead), test, k)
     last = LastPoseBaseline().fit(train)
     linear = LinearARBaseline().fit(train)
     return {

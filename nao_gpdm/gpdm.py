@@ -17,6 +17,7 @@ and :meth:`GPDM.fit`.
 
 from __future__ import annotations
 
+import copy
 import logging
 import time
 from collections.abc import Callable, Sequence
@@ -26,15 +27,15 @@ import numpy as np
 from scipy.linalg import blas, lapack
 from scipy.optimize import minimize
 
+from nao_gpdm.base import ParamsMixin
+from nao_gpdm.exceptions import NotFittedError
 from nao_gpdm.latent_kernels import NOISE_FLOOR, DynamicsKernel, KernelTerms, ReconstructionKernel
+from nao_gpdm.metrics import as_sequences
+from nao_gpdm.posterior import GPDMPosterior, cholesky, dynamics_pairs
 
 log = logging.getLogger(__name__)
 
 OPTIMIZERS = ("L-BFGS-B", "CG", "BFGS")
-
-
-class NotFittedError(RuntimeError):
-    """A prediction method was called before :meth:`GPDM.fit`."""
 
 
 @dataclass(frozen=True)
@@ -46,38 +47,6 @@ class FitProgress:
     objective: float
     elapsed_s: float
     evaluations: int
-
-
-def as_sequences(poses: np.ndarray | Sequence[np.ndarray]) -> list[np.ndarray]:
-    """One (N x M) array or a list of them -> list of float64 arrays, validated."""
-    seqs = [poses] if isinstance(poses, np.ndarray) and poses.ndim == 2 else list(poses)
-    if not seqs:
-        raise ValueError("no sequences given")
-    out = []
-    for i, seq in enumerate(seqs):
-        arr = np.asarray(seq, dtype=float)
-        if arr.ndim != 2:
-            raise ValueError(
-                f"sequence {i}: expected a 2-D array (frames x joints), got {arr.shape}"
-            )
-        if arr.shape[0] < 3:
-            raise ValueError(f"sequence {i}: {arr.shape[0]} frames; a dynamics model needs >= 3")
-        if not np.all(np.isfinite(arr)):
-            bad = np.argwhere(~np.isfinite(arr))[0]
-            raise ValueError(f"sequence {i}: non-finite value at frame {bad[0]}, joint {bad[1]}")
-        out.append(arr)
-    widths = {s.shape[1] for s in out}
-    if len(widths) != 1:
-        raise ValueError(f"sequences have different numbers of joints: {sorted(widths)}")
-    return out
-
-
-def _cholesky(K: np.ndarray) -> np.ndarray:
-    """Lower Cholesky factor, overwriting ``K`` (Fortran order)."""
-    L, info = lapack.dpotrf(K, lower=1, clean=0, overwrite_a=1)
-    if info != 0:
-        raise np.linalg.LinAlgError(f"kernel matrix is not positive definite (dpotrf info={info})")
-    return L
 
 
 class GPDMObjective:
@@ -104,13 +73,8 @@ class GPDMObjective:
         self.dynamics_kernel = dynamics_kernel
         self.dynamics_weight = float(dynamics_weight)
         self.kappa = float(kappa)
-        starts = np.cumsum([0, *sequence_lengths[:-1]])
-        self.first_index = starts
-        # Pairs (t, t+1) inside each sequence; none crosses a boundary.
-        self.in_index = np.concatenate(
-            [np.arange(s, s + n - 1) for s, n in zip(starts, sequence_lengths)]
-        )
-        self.out_index = self.in_index + 1
+        self.first_index = np.cumsum([0, *list(sequence_lengths)[:-1]])
+        self.in_index, self.out_index = dynamics_pairs(sequence_lengths)
         self.weights = np.ones(self.n_joints)
         self.evaluations = 0
 
@@ -135,7 +99,7 @@ class GPDMObjective:
     # -- W ----------------------------------------------------------------------------
     def optimal_weights(self, latent: np.ndarray) -> np.ndarray:
         """Closed-form minimiser w_m^2 = N / (Y_m^T K_Y^-1 Y_m + 1/kappa^2)."""
-        L = _cholesky(self.reconstruction_kernel.gram(latent).K)
+        L = cholesky(self.reconstruction_kernel.gram(latent).K)
         half, info = lapack.dtrtrs(L, self.poses, lower=1)
         quad = np.einsum("ij,ij->j", half, half)
         return np.sqrt(self.n_frames / (quad + 1.0 / self.kappa**2))
@@ -152,7 +116,7 @@ class GPDMObjective:
     ) -> tuple[float, np.ndarray, np.ndarray]:
         """weight * (D/2 ln|K| + 1/2 tr(K^-1 T T^T)), with dL/dK (lower triangle) and K^-1 T."""
         n_cols = targets.shape[1]
-        L = _cholesky(terms.K)
+        L = cholesky(terms.K)
         logdet = 2.0 * np.sum(np.log(L.diagonal()))
         alpha, _ = lapack.dpotrs(L, targets, lower=1)
         value = weight * (0.5 * n_cols * logdet + 0.5 * np.sum(targets * alpha))
@@ -200,7 +164,17 @@ class GPDMObjective:
         return value, grad
 
 
-class GPDM:
+@dataclass(frozen=True)
+class FitRecord:
+    """How a fit went: what :meth:`GPDM.fit` measured, and what a model file keeps."""
+
+    objective_history: np.ndarray  # L after each outer iteration
+    n_evaluations: int
+    fit_time_s: float
+    optimizer: str
+
+
+class GPDM(ParamsMixin):
     """GPDM / balanced GPDM with a reduction-initialised latent space (paper Algorithm 3).
 
     Parameters
@@ -215,9 +189,32 @@ class GPDM:
     n_outer, n_inner : Algorithm 3's I and L.
     optimizer : ``"L-BFGS-B"`` (default), ``"CG"`` or ``"BFGS"`` (scipy).
     kappa : scale of the half-normal prior on each w_m.
-    noise_floor : lower bound of both noise variances.
+    noise_floor : lower bound of both noise variances (of the default kernels) and of
+        every predictive variance.
     seed : seeds the reduction where it is random (auto-encoder); the rest is deterministic.
     callback : called with a :class:`FitProgress` after each outer iteration.
+    reconstruction_kernel, dynamics_kernel : the kernels' starting hyper-parameters, as
+        kernel objects (GPflow's ``GPLVM(kernel=...)``); None for the defaults of
+        :class:`~nao_gpdm.latent_kernels.ReconstructionKernel` and
+        :class:`~nao_gpdm.latent_kernels.DynamicsKernel` with ``noise_floor``. The
+        objects given are copied, never changed.
+
+    Attributes
+    ----------
+    posterior_ : :class:`~nao_gpdm.posterior.GPDMPosterior`, everything the
+        predictions read (frozen).
+    latent_ : (N, d) the learned latent trajectory (``posterior_.latent``).
+    centred_poses_ : (N, M) training poses minus ``mean_``.
+    mean_ : (M,) training mean pose.
+    weights_ : (M,) joint weights W.
+    sequence_lengths_ : (S,) frames of each training sequence.
+    reconstruction_kernel_, dynamics_kernel_ : the fitted kernels.
+    joint_names_ : names of the M joints (None if fitted without names).
+    dynamics_weight_ : lambda of METHOD.md §3 (M/d for B-GPDM, else 1).
+    reduction_ : the fitted reduction that initialised the latent (None if an
+        initial latent was given, or for a loaded model without one).
+    fit_record_ : :class:`FitRecord`; ``objective_history_``, ``n_evaluations_``,
+        ``fit_time_s_`` and ``optimizer_`` read from it.
     """
 
     def __init__(
@@ -233,6 +230,8 @@ class GPDM:
         noise_floor: float = NOISE_FLOOR,
         seed: int = 0,
         callback: Callable[[FitProgress], None] | None = None,
+        reconstruction_kernel: ReconstructionKernel | None = None,
+        dynamics_kernel: DynamicsKernel | None = None,
     ):
         self.n_components = n_components
         self.reduction = reduction
@@ -245,6 +244,60 @@ class GPDM:
         self.noise_floor = noise_floor
         self.seed = seed
         self.callback = callback
+        self.reconstruction_kernel = reconstruction_kernel
+        self.dynamics_kernel = dynamics_kernel
+
+    # -- fitted state ---------------------------------------------------------------------
+    # Views of posterior_, so the fitted state has one home (AttributeError before fit).
+    latent_ = property(lambda self: self.posterior_.latent)
+    centred_poses_ = property(lambda self: self.posterior_.centred_poses)
+    mean_ = property(lambda self: self.posterior_.mean)
+    weights_ = property(lambda self: self.posterior_.weights)
+    sequence_lengths_ = property(lambda self: self.posterior_.sequence_lengths)
+    reconstruction_kernel_ = property(lambda self: self.posterior_.reconstruction_kernel)
+    dynamics_kernel_ = property(lambda self: self.posterior_.dynamics_kernel)
+    objective_history_ = property(lambda self: self.fit_record_.objective_history)
+    n_evaluations_ = property(lambda self: self.fit_record_.n_evaluations)
+    fit_time_s_ = property(lambda self: self.fit_record_.fit_time_s)
+    optimizer_ = property(lambda self: self.fit_record_.optimizer)
+
+    @classmethod
+    def from_posterior(
+        cls,
+        posterior: GPDMPosterior,
+        *,
+        params: dict | None = None,
+        joint_names: Sequence[str] | None = None,
+        dynamics_weight: float,
+        fit_record: FitRecord,
+        reduction: object | None = None,
+    ) -> GPDM:
+        """A fitted model from its saved parts (what :func:`nao_gpdm.model_io.load_model`
+        reads); ``params`` are the ``__init__`` parameters it was fitted with.
+
+        Raises:
+            ValueError: joint names that do not match the posterior's joints.
+        """
+        model = cls(**(params or {}))
+        if joint_names is not None and len(joint_names) != posterior.n_joints:
+            raise ValueError(f"{len(joint_names)} joint names for {posterior.n_joints} joints")
+        model._set_fitted(posterior, joint_names, dynamics_weight, fit_record, reduction)
+        return model
+
+    def _set_fitted(
+        self,
+        posterior: GPDMPosterior,
+        joint_names: Sequence[str] | None,
+        dynamics_weight: float,
+        fit_record: FitRecord,
+        reduction: object | None,
+    ) -> None:
+        self.posterior_ = posterior
+        self.joint_names_ = tuple(joint_names) if joint_names is not None else None
+        self.dynamics_weight_ = float(dynamics_weight)
+        self.fit_record_ = fit_record
+        self.reduction_ = reduction
+        self._fast = None  # the online filter's arrays, built on first use
 
     # -- fitting ----------------------------------------------------------------------
     def _check_params(self) -> None:
@@ -260,6 +313,23 @@ class GPDM:
             raise ValueError(f"kappa must be positive and finite, got {self.kappa!r}")
         if not (np.isfinite(self.noise_floor) and self.noise_floor > 0):
             raise ValueError(f"noise_floor must be positive and finite, got {self.noise_floor!r}")
+        for name, kind in (
+            ("reconstruction_kernel", ReconstructionKernel),
+            ("dynamics_kernel", DynamicsKernel),
+        ):
+            value = getattr(self, name)
+            if value is not None and not isinstance(value, kind):
+                raise ValueError(f"{name} must be a {kind.__name__} or None, got {value!r}")
+
+    def _initial_kernels(self) -> tuple[ReconstructionKernel, DynamicsKernel]:
+        rec = self.reconstruction_kernel
+        dyn = self.dynamics_kernel
+        return (
+            copy.deepcopy(rec)
+            if rec is not None
+            else ReconstructionKernel(noise_floor=self.noise_floor),
+            copy.deepcopy(dyn) if dyn is not None else DynamicsKernel(noise_floor=self.noise_floor),
+        )
 
     def _make_reduction(self):
         if not isinstance(self.reduction, str):
@@ -273,7 +343,10 @@ class GPDM:
         return reduction
 
     def initial_latent(self, sequences: list[np.ndarray]) -> np.ndarray:
-        """The reduction's projection, centred and whitened per dimension (as Wang does)."""
+        """The reduction's projection, centred and whitened per dimension (as Wang does).
+
+        Sets ``reduction_`` to the fitted reduction.
+        """
         stacked = np.vstack(sequences)
         self.reduction_ = self._make_reduction()
         latent = np.asarray(self.reduction_.fit_transform(stacked), dtype=float)
@@ -295,9 +368,14 @@ class GPDM:
         joint_names: Sequence[str] | None = None,
         initial_latent: np.ndarray | None = None,
     ) -> GPDM:
-        """Fit to one (N x M) pose array or a list of sequences (radians)."""
+        """Fit to one (N x M) pose array or a list of sequences (radians).
+
+        Raises:
+            ValueError: bad parameters, or poses that are not finite 2-D arrays of at
+                least 3 frames with the same joints.
+        """
         self._check_params()
-        sequences = as_sequences(poses)
+        sequences = as_sequences(poses, "poses", min_frames=3)
         stacked = np.vstack(sequences)
         n_frames, n_joints = stacked.shape
         if joint_names is not None and len(joint_names) != n_joints:
@@ -306,10 +384,9 @@ class GPDM:
             raise ValueError(
                 f"{n_frames} frames is too few for {self.n_components} latent dimensions"
             )
-        self.joint_names_ = tuple(joint_names) if joint_names is not None else None
-        self.sequence_lengths_ = np.array([len(s) for s in sequences])
-        self.mean_ = stacked.mean(axis=0)
-        centred = stacked - self.mean_
+        sequence_lengths = np.array([len(s) for s in sequences])
+        mean = stacked.mean(axis=0)
+        centred = stacked - mean
 
         if initial_latent is None:
             latent = self.initial_latent(sequences)
@@ -320,14 +397,13 @@ class GPDM:
                     f"initial_latent has shape {latent.shape}, expected {(n_frames, self.n_components)}"
                 )
             self.reduction_ = None
-        self.dynamics_weight_ = n_joints / self.n_components if self.balanced else 1.0
+        dynamics_weight = n_joints / self.n_components if self.balanced else 1.0
         objective = GPDMObjective(
             centred,
-            self.sequence_lengths_,
+            sequence_lengths,
             self.n_components,
-            ReconstructionKernel(noise_floor=self.noise_floor),
-            DynamicsKernel(noise_floor=self.noise_floor),
-            self.dynamics_weight_,
+            *self._initial_kernels(),
+            dynamics_weight,
             self.kappa,
         )
         vector = objective.pack(latent)
@@ -361,59 +437,44 @@ class GPDM:
                     FitProgress(iteration, self.n_outer, value, elapsed, objective.evaluations)
                 )
 
-        self.latent_ = objective.unpack(vector).copy()
-        self.poses_ = centred
-        self.weights_ = objective.weights.copy()
-        self.reconstruction_kernel_ = objective.reconstruction_kernel
-        self.dynamics_kernel_ = objective.dynamics_kernel
-        self.objective_history_ = np.array(history)
-        self.n_evaluations_ = objective.evaluations
-        self.fit_time_s_ = time.perf_counter() - start
-        self.optimizer_ = self.optimizer
-        self._prepare_prediction()
+        posterior = GPDMPosterior.from_fit(
+            latent=objective.unpack(vector),
+            centred_poses=centred,
+            mean=mean,
+            weights=objective.weights,
+            sequence_lengths=sequence_lengths,
+            reconstruction_kernel=objective.reconstruction_kernel,
+            dynamics_kernel=objective.dynamics_kernel,
+            noise_floor=self.noise_floor,
+        )
+        record = FitRecord(
+            objective_history=np.array(history),
+            n_evaluations=objective.evaluations,
+            fit_time_s=time.perf_counter() - start,
+            optimizer=self.optimizer,
+        )
+        self._set_fitted(posterior, joint_names, dynamics_weight, record, self.reduction_)
         return self
 
     def objective(self) -> float:
         """L at the fitted state (for checks and reports)."""
         self._check_fitted()
-        obj = self._make_objective()
-        return obj(obj.pack(self.latent_))[0]
-
-    def _make_objective(self) -> GPDMObjective:
+        posterior = self.posterior_
         obj = GPDMObjective(
-            self.poses_,
-            self.sequence_lengths_,
+            posterior.centred_poses,
+            posterior.sequence_lengths,
             self.n_components,
-            self.reconstruction_kernel_,
-            self.dynamics_kernel_,
+            copy.deepcopy(posterior.reconstruction_kernel),
+            copy.deepcopy(posterior.dynamics_kernel),
             self.dynamics_weight_,
             self.kappa,
         )
-        obj.weights = self.weights_
-        return obj
+        obj.weights = np.array(posterior.weights)
+        return obj(obj.pack(posterior.latent))[0]
 
     # -- prediction ---------------------------------------------------------------------
-    def _prepare_prediction(self) -> None:
-        """Factor the kernel matrices once; every prediction reuses them."""
-        rec, dyn = self.reconstruction_kernel_, self.dynamics_kernel_
-        obj = self._make_objective()
-        self._in_index, self._out_index = obj.in_index, obj.out_index
-
-        def full_inverse(K: np.ndarray) -> np.ndarray:
-            K_inv, info = lapack.dpotri(_cholesky(K), lower=1)
-            K_inv = np.tril(K_inv)
-            return K_inv + np.tril(K_inv, -1).T
-
-        self._rec_inv = full_inverse(rec.gram(self.latent_).K)
-        self._rec_alpha = self._rec_inv @ self.poses_
-        self._dyn_in = self.latent_[self._in_index]
-        self._dyn_inv = full_inverse(dyn.gram(self._dyn_in).K)
-        self._dyn_alpha = self._dyn_inv @ self.latent_[self._out_index]
-        steps = self.latent_[self._out_index] - self._dyn_in
-        self._step_variance = float(np.mean(steps**2))
-
     def _check_fitted(self) -> None:
-        if not hasattr(self, "latent_"):
+        if not hasattr(self, "posterior_"):
             raise NotFittedError("this GPDM is not fitted yet: call fit() first")
 
     def _as_latent(self, latent: np.ndarray) -> tuple[np.ndarray, bool]:
@@ -428,14 +489,20 @@ class GPDM:
             raise ValueError("latent points contain NaN or inf")
         return arr, single
 
+    def _as_pose(self, pose: np.ndarray) -> np.ndarray:
+        arr = np.asarray(pose, dtype=float)
+        n_joints = self.posterior_.n_joints
+        if arr.shape != (n_joints,):
+            raise ValueError(f"a pose must have {n_joints} joints, got shape {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise ValueError("pose contains NaN or inf")
+        return arr
+
     def predict_next_latent(self, latent: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Mean mu_X(x) and (isotropic) variance sigma_X^2(x) of the next latent point."""
         self._check_fitted()
         x, single = self._as_latent(latent)
-        k = self.dynamics_kernel_.cross(self._dyn_in, x)
-        mean = k.T @ self._dyn_alpha
-        var = self.dynamics_kernel_.diag(x) - np.einsum("ij,ij->j", k, self._dyn_inv @ k)
-        var = np.maximum(var, self.noise_floor)
+        mean, var = self.posterior_.predict_next_latent(x)
         return (mean[0], var[0]) if single else (mean, var)
 
     def latent_to_pose(
@@ -444,73 +511,36 @@ class GPDM:
         """Pose y(x) = mean + Y^T K_Y^-1 k_Y(X, x); with ``return_var`` the per-joint variance."""
         self._check_fitted()
         x, single = self._as_latent(latent)
-        k = self.reconstruction_kernel_.cross(self.latent_, x)
-        pose = self.mean_ + k.T @ self._rec_alpha
+        pose, var = self.posterior_.latent_to_pose(x)
         if not return_var:
             return pose[0] if single else pose
-        var = self.reconstruction_kernel_.diag(x) - np.einsum("ij,ij->j", k, self._rec_inv @ k)
-        var = np.maximum(var, self.noise_floor)[:, None] / self.weights_**2
         return (pose[0], var[0]) if single else (pose, var)
 
+    def latent_filter(self, horizon: int = 10, **options):
+        """A new :class:`nao_gpdm.online.LatentFilter` on this model (one per stream)."""
+        from nao_gpdm.online import LatentFilter
+
+        self._check_fitted()
+        if self._fast is None:
+            from nao_gpdm.online import FastPosterior
+
+            self._fast = FastPosterior(self.posterior_)
+        return LatentFilter(self.posterior_, horizon=horizon, fast=self._fast, **options)
+
     def rollout(self, start_latent: np.ndarray, n_steps: int) -> np.ndarray:
-        """Mean trajectory: ``n_steps + 1`` latent points starting at ``start_latent``."""
+        """Mean trajectory: ``n_steps + 1`` latent points starting at ``start_latent``
+        (:meth:`nao_gpdm.online.LatentFilter.generate`, the predictor's generate mode)."""
         self._check_fitted()
         x, _ = self._as_latent(start_latent)
         if x.shape[0] != 1:
             raise ValueError("rollout starts from one latent point")
-        out = np.empty((n_steps + 1, self.n_components))
-        out[0] = x[0]
-        for t in range(n_steps):
-            out[t + 1] = self.predict_next_latent(out[t])[0]
-        return out
-
-    def _as_pose(self, pose: np.ndarray) -> np.ndarray:
-        arr = np.asarray(pose, dtype=float)
-        if arr.shape != (self.poses_.shape[1],):
-            raise ValueError(
-                f"a pose must have {self.poses_.shape[1]} joints, got shape {arr.shape}"
-            )
-        if not np.all(np.isfinite(arr)):
-            raise ValueError("pose contains NaN or inf")
-        return arr
-
-    def _inference_objective(self, pose: np.ndarray, prior: tuple[np.ndarray, float] | None):
-        rec = self.reconstruction_kernel_
-        w2 = self.weights_**2
-        centred = pose - self.mean_
-        inv_l2 = 1.0 / rec.lengthscale**2
-        n_joints = pose.shape[0]
-        k_self = rec.variance + rec.noise
-
-        def f(x: np.ndarray) -> tuple[float, np.ndarray]:
-            diff = self.latent_ - x
-            k = rec.variance * np.exp(-0.5 * inv_l2 * np.einsum("ij,ij->i", diff, diff))
-            J = diff * (k * inv_l2)[:, None]  # dk/dx
-            Kk = self._rec_inv @ k
-            s = max(k_self - k @ Kk, self.noise_floor)
-            r = centred - k @ self._rec_alpha
-            q = float(np.sum(w2 * r * r))
-            value = 0.5 * q / s + 0.5 * n_joints * np.log(s)
-            ds = -2.0 * (Kk @ J)
-            dmu = self._rec_alpha.T @ J  # (M, d)
-            grad = -((w2 * r) @ dmu) / s + (0.5 * n_joints / s - 0.5 * q / s**2) * ds
-            if prior is not None:
-                mean, var = prior
-                dx = x - mean
-                value += 0.5 * float(dx @ dx) / var
-                grad = grad + dx / var
-            return value, grad
-
-        return f
-
-    def _nearest_training_latent(self, pose: np.ndarray) -> np.ndarray:
-        diff = (self.poses_ + self.mean_ - pose) * self.weights_
-        return self.latent_[np.argmin(np.einsum("ij,ij->i", diff, diff))]
+        return self.latent_filter(horizon=1).generate(x[0], n_steps)[0]
 
     def infer_latent(
         self, pose: np.ndarray, previous_latent: np.ndarray | None = None
     ) -> np.ndarray:
-        """Latent point of an observed pose (METHOD.md §3).
+        """Latent point of an observed pose (METHOD.md §3), by scipy's L-BFGS-B: the
+        reference the online filter's Newton solver is tested against.
 
         Without ``previous_latent``: the reconstruction likelihood alone, searched
         from the training latent whose pose is nearest. With it, a Gaussian prior
@@ -519,70 +549,77 @@ class GPDM:
         keeping the better optimum.
 
         The prior's variance is ``sigma_X^2(previous_latent)`` *plus* the mean
-        squared training step per dimension. MAP fitting drives the dynamics noise
-        to its floor, so ``sigma_X^2`` alone claims the motion is deterministic and
-        a filter trusting it cannot recover from one wrong step (measured on the
-        synthetic walk: held-out one-step RMSE 0.045 rad against 0.0047 with the
-        added term). The term stands for the uncertainty of the previous latent
-        itself, which the spec's formula leaves out.
+        squared training step per dimension: a deviation from METHOD.md §3, whose
+        formula has ``sigma_X^2`` alone. MAP fitting drives the dynamics noise to
+        its floor, so ``sigma_X^2`` alone claims the motion is deterministic and a
+        filter trusting it cannot recover from one wrong step. The added term
+        stands for the uncertainty of the previous latent itself, which the spec's
+        formula leaves out.
         """
         self._check_fitted()
         pose = self._as_pose(pose)
-        nearest = self._nearest_training_latent(pose)
-        if previous_latent is None:
-            starts, prior = [nearest], None
-        else:
+        prior = None
+        if previous_latent is not None:
             prev, _ = self._as_latent(previous_latent)
-            mean, var = self.predict_next_latent(prev[0])
-            starts, prior = [mean, nearest], (mean, float(var) + self._step_variance)
-        f = self._inference_objective(pose, prior)
-        results = [
-            minimize(f, start, jac=True, method="L-BFGS-B", options={"maxiter": 50})
-            for start in starts
-        ]
-        return min(results, key=lambda r: r.fun).x
+            prior = self.posterior_.dynamics_prior(prev[0])
+        return self.posterior_.reference_infer(self.posterior_.target(pose), prior)
 
     def transform(self, poses: np.ndarray) -> np.ndarray:
         """Latent trajectory of an observed pose sequence, each point using the previous one.
 
         The same MAP problem as :meth:`infer_latent`, solved by the online filter's
-        Newton solver (:class:`nao_gpdm.online.LatentFilter`: about 8x faster, equal
-        to 1e-6 in latent units, its tests compare the two); ``infer_latent`` stays
-        the scipy reference.
+        Newton solver (:class:`nao_gpdm.online.LatentFilter`, equal to 1e-6 in
+        latent units, its tests compare the two).
         """
-        from nao_gpdm.online import LatentFilter
-
         self._check_fitted()
         poses = np.atleast_2d(np.asarray(poses, dtype=float))
         for pose in poses:
             self._as_pose(pose)  # the same errors as infer_latent, before any work
-        latent_filter = LatentFilter(self, horizon=1, min_observed=poses.shape[1])
+        latent_filter = self.latent_filter(horizon=1, min_observed=poses.shape[1])
         out = np.empty((poses.shape[0], self.n_components))
-        previous = None
         for t, pose in enumerate(poses):
-            out[t] = previous = latent_filter.infer(pose, previous)
+            out[t] = latent_filter.step(pose, horizon=1).latent
         return out
 
-    def predict_ahead(self, poses: np.ndarray, k: int = 1) -> np.ndarray:
-        """Row t: the pose predicted for frame t+k from frames <= t.
+    def predict_horizons(
+        self, poses: np.ndarray, horizons: Sequence[int], solver: str = "newton"
+    ) -> dict[int, np.ndarray]:
+        """For each k in ``horizons``, the array whose row t predicts frame t+k from
+        frames <= t: one causal pass of :meth:`nao_gpdm.online.LatentFilter.step`
+        over ``poses`` (the predictor node's computation, message by message).
 
-        The latent of each frame is filtered (:meth:`transform`), moved k steps
-        by the dynamics mean, and restored; the prediction is the observed pose
-        plus that restored change, ``y_t + y(x_{t+k}) - y(x_t)``. Adding the
-        change rather than the restored pose itself keeps what the model cannot
-        represent about the current pose (a recording a little off the training
-        manifold) instead of snapping it away: on the synthetic walk's held-out
-        frames this cuts the one-step error to 0.0036 rad from 0.0076 for the
-        restored pose; repeating the last pose gives 0.0056).
+        Each prediction is the observed pose plus the restored change,
+        ``y_t + y(x_{t+k}) - y(x_t)`` (see :class:`nao_gpdm.online.FilterStep`).
+        ``solver`` is the filter's (``"newton"``, or ``"scipy"`` for the reference).
         """
-        if k < 1:
-            raise ValueError(f"k must be >= 1, got {k}")
+        self._check_fitted()
+        ks = [int(k) for k in horizons]
+        if not ks or min(ks) < 1:
+            raise ValueError(f"k must be >= 1, got {list(horizons)!r}")
         poses = np.atleast_2d(np.asarray(poses, dtype=float))
-        latent = self.transform(poses)
-        ahead = latent
-        for _ in range(k):
-            ahead = self.predict_next_latent(ahead)[0]
-        return poses + self.latent_to_pose(ahead) - self.latent_to_pose(latent)
+        for pose in poses:
+            self._as_pose(pose)
+        latent_filter = self.latent_filter(
+            horizon=max(ks), min_observed=poses.shape[1], solver=solver
+        )
+        out = {k: np.empty_like(poses) for k in ks}
+        for t, pose in enumerate(poses):
+            ahead = latent_filter.step(pose).horizon
+            for k in ks:
+                out[k][t] = ahead[k - 1]
+        return out
+
+    def predict_ahead(self, poses: np.ndarray, k: int = 1, solver: str = "newton") -> np.ndarray:
+        """Row t: the pose predicted for frame t+k from frames <= t (:meth:`predict_horizons`).
+
+        Adding the restored change rather than the restored pose itself keeps what
+        the model cannot represent about the current pose (a recording a little off
+        the training manifold) instead of snapping it away;
+        ``benchmarks/predict_quality.py`` measures both against the baselines.
+        """
+        if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 1:
+            raise ValueError(f"k must be >= 1, got {k}")
+        return self.predict_horizons(poses, [int(k)], solver=solver)[int(k)]
 
     def predict_next(self, poses: np.ndarray) -> np.ndarray:
         """Row t: the pose predicted for frame t+1 from frames <= t."""

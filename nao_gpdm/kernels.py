@@ -18,6 +18,8 @@ from typing import Any, ClassVar
 import numpy as np
 from scipy.spatial.distance import pdist
 
+from nao_gpdm.exceptions import ParameterError
+
 __all__ = [
     "KERNEL_NAMES",
     "RBF_HT_SET_A",
@@ -53,8 +55,8 @@ RBF_HT_SET_B: dict[str, float] = {
 """Paper §6 re-configuration of the RBF-HT kernel (smoother hand-wave)."""
 
 
-class KernelParameterError(ValueError):
-    """A kernel name or parameter is invalid."""
+class KernelParameterError(ParameterError):
+    """A kernel name or parameter is invalid; ``field`` names it."""
 
 
 def _as_poses(array: Any, what: str) -> np.ndarray:
@@ -97,12 +99,12 @@ def _check_real(name: str, value: Any, *, positive: bool = False, optional: bool
     if value is None and optional:
         return None
     if isinstance(value, bool) or not isinstance(value, Real):
-        raise KernelParameterError(f"kernel parameter {name} must be a real number, got {value!r}")
+        raise KernelParameterError(name, f"must be a real number, got {value!r}")
     value = float(value)
     if not math.isfinite(value):
-        raise KernelParameterError(f"kernel parameter {name} must be finite, got {value}")
+        raise KernelParameterError(name, f"must be finite, got {value}")
     if positive and value <= 0.0:
-        raise KernelParameterError(f"kernel parameter {name} must be > 0, got {value}")
+        raise KernelParameterError(name, f"must be > 0, got {value}")
     return value
 
 
@@ -165,7 +167,9 @@ class PoseKernel:
             raise ValueError(f"kernel description needs 'name' and 'params', got {data!r}") from exc
         kernel_cls = _KERNEL_CLASSES.get(name)
         if kernel_cls is None:
-            raise KernelParameterError(f"unknown kernel {name!r}; expected one of {KERNEL_NAMES}")
+            raise KernelParameterError(
+                "kernel", f"unknown kernel {name!r}; expected one of {KERNEL_NAMES}"
+            )
         if cls is not PoseKernel and kernel_cls is not cls:
             raise ValueError(f"description is of a {name!r} kernel, not {cls.name!r}")
         return make_kernel(name, **params)
@@ -204,9 +208,7 @@ class PolynomialKernel(PoseKernel):
         self.xi = _check_real("xi", xi, positive=True, optional=True)
         self.c = _check_real("c", c)
         if isinstance(degree, bool) or not isinstance(degree, Integral) or degree < 1:
-            raise KernelParameterError(
-                f"kernel parameter degree must be an integer >= 1, got {degree!r}"
-            )
+            raise KernelParameterError("degree", f"must be an integer >= 1, got {degree!r}")
         self.degree = int(degree)
 
     @property
@@ -328,11 +330,14 @@ def make_kernel(name: str, **params: Any) -> PoseKernel:
         params = {**preset, **params}
     kernel_cls = _KERNEL_CLASSES.get(name)
     if kernel_cls is None:
-        raise KernelParameterError(f"unknown kernel {name!r}; expected one of {KERNEL_NAMES}")
+        raise KernelParameterError(
+            "kernel", f"unknown kernel {name!r}; expected one of {KERNEL_NAMES}"
+        )
     allowed = set(kernel_cls().params)
     unknown = sorted(set(params) - allowed)
     if unknown:
         raise KernelParameterError(
-            f"unknown parameter(s) {unknown} for kernel {name!r}; allowed: {sorted(allowed)}"
+            "kernel_params",
+            f"unknown parameter(s) {unknown} for kernel {name!r}; allowed: {sorted(allowed)}",
         )
     return kernel_cls(**params)

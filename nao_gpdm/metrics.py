@@ -40,16 +40,25 @@ def _as_matrix(data: ArrayLike, name: str) -> FloatArray:
     if array.ndim != 2:
         raise ValueError(f"{name} must be a 1-D or 2-D array, got shape {array.shape}")
     if not np.all(np.isfinite(array)):
-        raise ValueError(f"{name} contains NaN or infinite values")
+        frame, column = np.argwhere(~np.isfinite(array))[0]
+        raise ValueError(
+            f"{name} contains NaN or infinite values (first at frame {frame}, joint {column})"
+        )
     return array
 
 
-def as_sequences(data: ArrayLike | Sequence[ArrayLike], name: str = "data") -> list[FloatArray]:
+def as_sequences(
+    data: ArrayLike | Sequence[ArrayLike], name: str = "data", min_frames: int = 0
+) -> list[FloatArray]:
     """Normalise one ``N x D`` array or a list of them to a list of 2-D float arrays.
 
     An ``ndarray`` is always one sequence. A list or tuple is a list of sequences
     when every element is itself 2-D; otherwise it is read as one sequence (rows).
-    All sequences must share the column count and be finite.
+    All sequences must share the column count, be finite and have at least
+    ``min_frames`` rows (a dynamics model needs 3).
+
+    Raises:
+        ValueError: any of these does not hold, or there is no frame at all.
     """
     if isinstance(data, np.ndarray):
         parts = [data]
@@ -62,9 +71,16 @@ def as_sequences(data: ArrayLike | Sequence[ArrayLike], name: str = "data") -> l
     ]
     widths = {s.shape[1] for s in sequences}
     if len(widths) != 1:
-        raise ValueError(f"{name}: sequences have different widths {sorted(widths)}")
+        raise ValueError(
+            f"{name}: sequences have different numbers of joints (widths {sorted(widths)})"
+        )
     if sum(len(s) for s in sequences) == 0:
         raise ValueError(f"{name} is empty")
+    for i, sequence in enumerate(sequences):
+        if len(sequence) < min_frames:
+            raise ValueError(
+                f"{name}[{i}]: {len(sequence)} frames; at least {min_frames} are needed"
+            )
     return sequences
 
 

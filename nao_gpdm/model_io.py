@@ -23,18 +23,16 @@ from typing import Any
 import numpy as np
 
 from nao_gpdm import __version__
-from nao_gpdm.gpdm import GPDM
+from nao_gpdm.exceptions import ModelFileError
+from nao_gpdm.gpdm import GPDM, FitRecord
 from nao_gpdm.latent_kernels import DynamicsKernel, ReconstructionKernel
+from nao_gpdm.posterior import GPDMPosterior
 
 FORMAT_NAME = "nao_gpdm.model"
 FORMAT_VERSION = 1
 
 _MODEL_ARRAYS = ("latent", "poses", "mean", "weights", "sequence_lengths", "objective_history")
 _REDUCTION_PREFIX = "reduction/"
-
-
-class ModelFileError(ValueError):
-    """A model file that cannot be loaded: not one, another format version, truncated, tampered."""
 
 
 def _digest(array: np.ndarray) -> str:
@@ -56,6 +54,24 @@ def _model_params(model: GPDM) -> dict[str, Any]:
         "kappa": float(model.kappa),
         "noise_floor": float(model.noise_floor),
         "seed": int(model.seed),
+        "reconstruction_kernel": None
+        if model.reconstruction_kernel is None
+        else model.reconstruction_kernel.as_dict(),
+        "dynamics_kernel": None
+        if model.dynamics_kernel is None
+        else model.dynamics_kernel.as_dict(),
+    }
+
+
+def _initial_kernels(params: dict[str, Any]) -> dict[str, Any]:
+    """The starting kernels given to ``GPDM(...)`` (kept in the header as their values)."""
+    return {
+        "reconstruction_kernel": ReconstructionKernel(**params["reconstruction_kernel"])
+        if params.get("reconstruction_kernel")
+        else None,
+        "dynamics_kernel": DynamicsKernel(**params["dynamics_kernel"])
+        if params.get("dynamics_kernel")
+        else None,
     }
 
 
@@ -65,12 +81,14 @@ def save_model(
     """Write ``model`` to ``path`` (``.npz``); ``metadata`` is JSON-able training context."""
     model._check_fitted()
     path = Path(path)
+    posterior = model.posterior_
+    # "poses" holds the centred training poses (the name predates the posterior object).
     arrays: dict[str, np.ndarray] = {
-        "latent": model.latent_,
-        "poses": model.poses_,
-        "mean": model.mean_,
-        "weights": model.weights_,
-        "sequence_lengths": model.sequence_lengths_.astype(np.int64),
+        "latent": posterior.latent,
+        "poses": posterior.centred_poses,
+        "mean": posterior.mean,
+        "weights": posterior.weights,
+        "sequence_lengths": posterior.sequence_lengths.astype(np.int64),
         "objective_history": model.objective_history_,
     }
     reduction_state = None
@@ -86,8 +104,8 @@ def save_model(
         "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
         "params": _model_params(model),
         "joint_names": list(model.joint_names_) if model.joint_names_ is not None else None,
-        "reconstruction_kernel": model.reconstruction_kernel_.as_dict(),
-        "dynamics_kernel": model.dynamics_kernel_.as_dict(),
+        "reconstruction_kernel": posterior.reconstruction_kernel.as_dict(),
+        "dynamics_kernel": posterior.dynamics_kernel.as_dict(),
         "dynamics_weight": float(model.dynamics_weight_),
         "training": {
             "optimizer": model.optimizer_,
@@ -182,35 +200,34 @@ def load_model(path: str | os.PathLike) -> GPDM:
 
 
 def _build(header: dict[str, Any], arrays: dict[str, np.ndarray]) -> GPDM:
-    params = header["params"]
-    model = GPDM(**params)
-    latent, poses = arrays["latent"], arrays["poses"]
-    lengths = arrays["sequence_lengths"].astype(int)
-    if latent.shape != (poses.shape[0], params["n_components"]) or lengths.sum() != poses.shape[0]:
-        raise ValueError("latent, poses and sequence lengths disagree in size")
+    params = dict(header["params"])
+    params.update(_initial_kernels(params))
     for name, array in arrays.items():
         if not np.all(np.isfinite(array)):
             raise ValueError(f"array {name!r} contains NaN or inf")
-    model.joint_names_ = tuple(header["joint_names"]) if header["joint_names"] is not None else None
-    if model.joint_names_ is not None and len(model.joint_names_) != poses.shape[1]:
-        raise ValueError(f"{len(model.joint_names_)} joint names for {poses.shape[1]} joints")
-    model.latent_ = latent
-    model.poses_ = poses
-    model.mean_ = arrays["mean"]
-    model.weights_ = arrays["weights"]
-    model.sequence_lengths_ = lengths
-    model.objective_history_ = arrays["objective_history"]
     floor = params["noise_floor"]
-    model.reconstruction_kernel_ = ReconstructionKernel(
-        **header["reconstruction_kernel"], noise_floor=floor
+    posterior = GPDMPosterior.from_fit(
+        latent=arrays["latent"],
+        centred_poses=arrays["poses"],
+        mean=arrays["mean"],
+        weights=arrays["weights"],
+        sequence_lengths=arrays["sequence_lengths"].astype(int),
+        reconstruction_kernel=ReconstructionKernel(
+            **header["reconstruction_kernel"], noise_floor=floor
+        ),
+        dynamics_kernel=DynamicsKernel(**header["dynamics_kernel"], noise_floor=floor),
+        noise_floor=floor,
     )
-    model.dynamics_kernel_ = DynamicsKernel(**header["dynamics_kernel"], noise_floor=floor)
-    model.dynamics_weight_ = float(header["dynamics_weight"])
+    if posterior.n_components != params["n_components"]:
+        raise ValueError("latent, poses and sequence lengths disagree in size")
     training = header["training"]
-    model.optimizer_ = training["optimizer"]
-    model.n_evaluations_ = int(training["evaluations"])
-    model.fit_time_s_ = float(training["fit_time_s"])
-    model.reduction_ = None
+    record = FitRecord(
+        objective_history=arrays["objective_history"],
+        n_evaluations=int(training["evaluations"]),
+        fit_time_s=float(training["fit_time_s"]),
+        optimizer=training["optimizer"],
+    )
+    reduction = None
     if header.get("reduction") is not None:
         from nao_gpdm.reduction import Reduction
 
@@ -219,10 +236,16 @@ def _build(header: dict[str, Any], arrays: dict[str, np.ndarray]) -> GPDM:
             for name, a in arrays.items()
             if name.startswith(_REDUCTION_PREFIX)
         }
-        model.reduction_ = Reduction.from_dict(
-            {"params": header["reduction"], "arrays": reduction_arrays}
-        )
+        reduction = Reduction.from_dict({"params": header["reduction"], "arrays": reduction_arrays})
+    model = GPDM.from_posterior(
+        posterior,
+        params=params,
+        joint_names=header["joint_names"],
+        dynamics_weight=float(header["dynamics_weight"]),
+        fit_record=record,
+        reduction=reduction,
+    )
+    # Where the model came from: the file's own record, not part of the fit.
     model.metadata_ = header.get("metadata", {})
     model.header_ = header
-    model._prepare_prediction()
     return model

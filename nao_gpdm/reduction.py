@@ -32,6 +32,8 @@ import numpy as np
 from scipy.linalg import eigh
 from scipy.optimize import minimize
 
+from nao_gpdm.base import ParamsMixin
+from nao_gpdm.exceptions import NotFittedError, ParameterError
 from nao_gpdm.kernels import KERNEL_NAMES, PoseKernel, make_kernel
 
 __all__ = [
@@ -59,11 +61,7 @@ REDUCTION_NAMES: tuple[str, ...] = (
 )
 
 
-class NotFittedError(ValueError, AttributeError):
-    """A reduction was used before ``fit``."""
-
-
-class ReductionParameterError(ValueError):
+class ReductionParameterError(ParameterError):
     """A reduction parameter (``n_components``, ``standardize``, ...) is invalid."""
 
 
@@ -86,13 +84,13 @@ def _check_poses(Y: Any, what: str = "Y") -> np.ndarray:
 
 def _check_int(name: str, value: Any, minimum: int) -> int:
     if isinstance(value, bool) or not isinstance(value, Integral) or value < minimum:
-        raise ReductionParameterError(f"{name} must be an integer >= {minimum}, got {value!r}")
+        raise ReductionParameterError(name, f"must be an integer >= {minimum}, got {value!r}")
     return int(value)
 
 
 def _check_bool(name: str, value: Any) -> bool:
     if not isinstance(value, (bool, np.bool_)):
-        raise ReductionParameterError(f"{name} must be True or False, got {value!r}")
+        raise ReductionParameterError(name, f"must be True or False, got {value!r}")
     return bool(value)
 
 
@@ -146,25 +144,11 @@ def _plain(value: Any) -> Any:
     return value.item() if isinstance(value, np.generic) else value
 
 
-class Reduction:
+class Reduction(ParamsMixin):
     """Base class: parameter handling, validation and (de)serialisation."""
 
     _type: ClassVar[str] = ""
     _fitted_attribute: ClassVar[str] = "n_features_in_"
-
-    def get_params(self, deep: bool = True) -> dict[str, Any]:
-        """The ``__init__`` parameters, as given (``deep`` only for scikit-learn's ``clone``)."""
-        names = list(inspect.signature(type(self).__init__).parameters)[1:]
-        return {name: getattr(self, name) for name in names}
-
-    def set_params(self, **params: Any) -> Reduction:
-        """Set ``__init__`` parameters; returns self."""
-        valid = self.get_params()
-        for key, value in params.items():
-            if key not in valid:
-                raise ReductionParameterError(f"{type(self).__name__} has no parameter {key!r}")
-            setattr(self, key, value)
-        return self
 
     def fit(self, Y: Any) -> Reduction:
         raise NotImplementedError
@@ -252,7 +236,7 @@ class Standardizer(Reduction):
         min_std = self.min_std
         if isinstance(min_std, bool) or not isinstance(min_std, Real) or not min_std >= 0:
             raise ReductionParameterError(
-                f"min_std must be a finite number >= 0, got {self.min_std!r}"
+                "min_std", f"must be a finite number >= 0, got {self.min_std!r}"
             )
         poses = _check_poses(Y)
         self.mean_ = poses.mean(axis=0)
@@ -408,11 +392,11 @@ class KernelPCA(_Normalising):
     def _make_kernel(self) -> PoseKernel:
         if not isinstance(self.kernel, str) or self.kernel not in KERNEL_NAMES:
             raise ReductionParameterError(
-                f"unknown kernel {self.kernel!r}; expected one of {KERNEL_NAMES}"
+                "kernel", f"unknown kernel {self.kernel!r}; expected one of {KERNEL_NAMES}"
             )
         if self.kernel_params is not None and not isinstance(self.kernel_params, dict):
             raise ReductionParameterError(
-                f"kernel_params must be a dict or None, got {self.kernel_params!r}"
+                "kernel_params", f"must be a dict or None, got {self.kernel_params!r}"
             )
         return make_kernel(self.kernel, **(self.kernel_params or {}))
 
@@ -671,13 +655,15 @@ def make_reduction(name: str, n_components: int = 3, **params: Any) -> Reduction
         unknown = sorted(set(params) - allowed)
         if unknown:
             raise ReductionParameterError(
-                f"unknown parameter(s) {unknown} for {name!r}; allowed {sorted(allowed)}"
+                "reduction_params",
+                f"unknown parameter(s) {unknown} for {name!r}; allowed {sorted(allowed)}",
             )
         return cls(n_components=n_components, **params)
     if name not in KERNEL_NAMES:
         raise ReductionParameterError(
+            "reduction",
             f"unknown reduction {name!r}; expected one of {REDUCTION_NAMES} or a kernel name "
-            f"{KERNEL_NAMES}"
+            f"{KERNEL_NAMES}",
         )
     standardize = params.pop("standardize", True)
     kernel_params = dict(params.pop("kernel_params", None) or {})

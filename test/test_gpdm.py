@@ -5,8 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from nao_gpdm.gpdm import GPDM, GPDMObjective, NotFittedError
+from nao_gpdm.exceptions import NotFittedError
+from nao_gpdm.gpdm import GPDM, GPDMObjective
 from nao_gpdm.latent_kernels import DynamicsKernel, ReconstructionKernel
+from nao_gpdm.posterior import dynamics_pairs
 
 
 def _toy_poses(n: int = 40, m: int = 6, seed: int = 1) -> np.ndarray:
@@ -142,7 +144,9 @@ def test_several_sequences_never_pair_across_a_boundary():
     poses = _toy_poses(60)
     model = GPDM(reduction="pca", n_outer=2, n_inner=3).fit([poses[:25], poses[25:]])
     assert list(model.sequence_lengths_) == [25, 35]
-    assert 24 not in model._in_index and len(model._in_index) == 58
+    in_index, _ = dynamics_pairs(model.sequence_lengths_)
+    assert 24 not in in_index and len(in_index) == 58
+    assert len(model.posterior_.dynamics_inputs) == 58
 
 
 @pytest.fixture(scope="module")
@@ -175,7 +179,7 @@ def test_predictions_equal_direct_gp_formulas(fitted):
     k_y = rbf(X, x, rec.variance, rec.lengthscale)
     pose, pose_var = model.latent_to_pose(x, return_var=True)
     np.testing.assert_allclose(
-        pose, model.mean_ + k_y.T @ np.linalg.solve(K_y, model.poses_), atol=1e-10
+        pose, model.mean_ + k_y.T @ np.linalg.solve(K_y, model.centred_poses_), atol=1e-10
     )
     s = rec.variance + rec.noise - np.sum(k_y * np.linalg.solve(K_y, k_y), 0)
     np.testing.assert_allclose(pose_var, s[:, None] / model.weights_**2, rtol=1e-6)
@@ -193,7 +197,8 @@ def test_rollout_iterates_the_dynamics_mean(fitted):
 def test_inference_objective_gradient(fitted, with_prior):
     model, poses = fitted
     prior = (model.latent_[3] + 0.1, 0.05) if with_prior else None
-    f = model._inference_objective(poses[4] + 0.01, prior)
+    posterior = model.posterior_
+    f = posterior.inference_objective(posterior.target(poses[4] + 0.01), prior)
     x = model.latent_[4] + np.array([0.05, -0.03, 0.02])
     _, grad = f(x)
     numeric = np.array([(f(x + e)[0] - f(x - e)[0]) / 2e-6 for e in np.eye(3) * 1e-6])

@@ -115,7 +115,7 @@ def test_bad_files_give_model_file_error(model, tmp_path):
 
 
 def test_unfitted_model_cannot_be_saved(tmp_path):
-    from nao_gpdm.gpdm import NotFittedError
+    from nao_gpdm.exceptions import NotFittedError
 
     with pytest.raises(NotFittedError):
         save_model(GPDM(), tmp_path / "m.npz")

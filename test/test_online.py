@@ -16,7 +16,8 @@ from scipy.optimize import minimize
 
 from nao_gpdm.gpdm import GPDM
 from nao_gpdm.joints import DEFAULT_JOINT_NAMES
-from nao_gpdm.online import FastGPDM, FilterStep, LatentFilter, _Target
+from nao_gpdm.online import FastPosterior, FilterStep, LatentFilter
+from nao_gpdm.posterior import InferenceTarget
 from nao_gpdm.synth import synthesize
 
 N_TRAIN = 400
@@ -53,7 +54,7 @@ class DirectObjective:
         self.var, self.ls, self.noise = rec.variance, rec.lengthscale, rec.noise
         K = self.rbf(self.X, self.X) + self.noise * np.eye(len(self.X))
         self.K_factor = cho_factor(K)
-        self.K_inv_Y = cho_solve(self.K_factor, model.poses_)
+        self.K_inv_Y = cho_solve(self.K_factor, model.centred_poses_)
         self.mean, self.w2 = model.mean_, model.weights_**2
         X_in, X_out = model.latent_[:-1], model.latent_[1:]
         self.dyn = dyn
@@ -255,7 +256,7 @@ def test_objective_derivatives_match_the_direct_formula(walk, direct):
     pose = test[30].copy()
     pose[[4, 7]] = np.nan
     observed = np.isfinite(pose)
-    target = _Target(pose, observed, fast.mean, fast.w2)
+    target = InferenceTarget(pose, observed, fast.mean, fast.w2)
     prior = (model.latent_[31] + 0.02, 0.01)
     eps = 1e-5
     for x in (model.latent_[30] + [0.03, -0.02, 0.01], model.latent_[200] + 0.3):
@@ -287,9 +288,9 @@ def test_truncation_falls_back_to_exact_evaluations(walk, direct, filtered):
     """With few eigen-directions kept, points whose kernel vector they do not
     represent are evaluated with all of them: still the direct formula's values."""
     model, test = walk
-    fast = FastGPDM(model, eig_rtol=0.1, dyn_rtol=1e-3)
+    fast = FastPosterior(model.posterior_, eig_rtol=0.1, dyn_rtol=1e-3)
     assert fast.eig_rank < 60 and fast.dyn_rank < 20
-    target = _Target(test[0], np.ones(test.shape[1], bool), fast.mean, fast.w2)
+    target = InferenceTarget(test[0], np.ones(test.shape[1], bool), fast.mean, fast.w2)
     rng = np.random.default_rng(5)
     for x in model.latent_[rng.integers(0, N_TRAIN, 10)] + rng.normal(0.0, 0.2, (10, 3)):
         value, grad, _ = fast.objective(x, target, None, order=1)
@@ -326,7 +327,7 @@ def test_a_wrong_prior_is_caught_by_the_training_latents(walk, direct):
 
 
 def test_trust_region_step_solves_the_subproblem():
-    from nao_gpdm.online import _trust_region_step
+    from nao_gpdm.online._trust_region import trust_region_step
 
     rng = np.random.default_rng(11)
     for _ in range(40):
@@ -334,7 +335,7 @@ def test_trust_region_step_solves_the_subproblem():
         H = A + A.T + rng.normal() * 2.0 * np.eye(3)
         g = rng.normal(size=3)
         radius = 0.05 + abs(rng.normal())
-        p = np.array(_trust_region_step(H.tolist(), g.tolist(), radius))
+        p = np.array(trust_region_step(H.tolist(), g.tolist(), radius))
         assert np.linalg.norm(p) <= radius * (1 + 1e-9)
         model = g @ p + 0.5 * p @ H @ p
         # brute force: the minimum over a fine sampling of the ball
@@ -429,3 +430,18 @@ def test_filter_recovers_after_garbage_and_reset(walk, filtered):
         step = filt.step(pose)
     # back on the track of the filter that saw the clean stream from frame 0
     np.testing.assert_allclose(step.latent, filtered[9].latent, atol=1e-3)
+
+
+def test_the_spec_prior_leaves_out_the_step_variance(walk):
+    """prior="spec" is METHOD.md §3's formula: sigma_X^2 alone; the default widens it."""
+    model, test = walk
+    widened = LatentFilter(model, horizon=1)
+    spec = LatentFilter(model, horizon=1, prior="spec")
+    first_w, first_s = widened.step(test[0]), spec.step(test[0])
+    np.testing.assert_array_equal(first_w.latent, first_s.latent)  # no prior yet
+    step_variance = model.posterior_.step_variance
+    assert widened._prior_cache[2] == pytest.approx(first_w.next_latent_variance + step_variance)
+    assert spec._prior_cache[2] == pytest.approx(first_s.next_latent_variance)
+    assert step_variance > 10 * first_s.next_latent_variance
+    with pytest.raises(ValueError, match="prior"):
+        LatentFilter(model, prior="flat")

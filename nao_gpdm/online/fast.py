@@ -1,13 +1,9 @@
-"""Online latent filtering and next-state prediction for a fitted GPDM (ROS-free).
+"""The fast evaluation of the inference objective behind the online filter (ROS-free).
 
-The predictor node is a thin adapter over :class:`LatentFilter`: each incoming
-pose (radians, in the model's joint order, NaN for a joint the message did not
-carry) goes through :meth:`LatentFilter.step`, which infers the current latent
-(METHOD.md §3, the previous latent as prior), moves it one and ``horizon`` steps
-with the dynamics mean, and restores the poses.
-
-How it is fast (issue 4: the per-message core for a 500-frame model), measured
-on the synthetic walk (``benchmarks/predict_core.py``):
+:class:`FastPosterior` holds arrays precomputed once per model so that one
+evaluation of the objective (value, gradient, Hessian) costs a few small
+matrix-vector products. How it is fast (the per-message core for a 500-frame model), measured on the
+synthetic walk (``benchmarks/predict.py``):
 
 * The inference objective of METHOD.md §3 lives in d = 3 dimensions, so it is
   solved by a trust-region Newton method with the analytic gradient and Hessian
@@ -35,48 +31,19 @@ On the 2-core machine of the project the core takes ~0.95 ms p50 and ~2 ms p99
 (frames after a balance jerk need 5-14 Newton steps); the scipy reference ~8 ms.
 What is left is mostly numpy's per-call overhead and ~13,000 exponentials per
 message (the poses and the rollout need every kernel value).
-
-Joints that are not observed drop out of the likelihood: the sum runs over the
-observed joints and the ``M/2 ln s`` term uses their count.
-
-If the Newton solver fails (non-finite values, no convergence) the frame is
-solved by the scipy reference path instead (:meth:`GPDM.infer_latent`, or
-L-BFGS-B on the masked objective) and ``fallbacks_`` counts it. A filter never
-returns a non-finite latent.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg.blas import ddot as _ddot
-from scipy.optimize import minimize
 
-from nao_gpdm.gpdm import GPDM
+from nao_gpdm.online._trust_region import all_finite, solve_spd, trust_region_step
+from nao_gpdm.posterior import GPDMPosterior, InferenceTarget, LatentPrior
 
-SOLVERS = ("newton", "scipy")
-
-
-@dataclass(frozen=True)
-class FilterStep:
-    """What one observed pose gives (poses in the model's joint order, radians).
-
-    ``next_pose`` and ``horizon`` are the observed pose plus the restored change
-    (see :meth:`GPDM.predict_ahead`); joints that were not observed get the
-    restored pose itself. ``horizon[i]`` is the pose ``i + 1`` steps ahead, so
-    ``horizon[0] == next_pose``. Nothing is clamped here: the joint limits are
-    the adapter's business.
-    """
-
-    latent: np.ndarray  # (d,)
-    next_latent: np.ndarray  # (d,)
-    next_latent_variance: float  # sigma_X^2 of the dynamics prediction
-    next_pose: np.ndarray  # (M,)
-    next_pose_variance: np.ndarray  # (M,) restored-pose variance at next_latent
-    horizon: np.ndarray  # (horizon, M)
-    observed: np.ndarray  # (M,) bool, the joints the pose carried
+__all__ = ["FastPosterior"]
 
 
 def _dot(a: np.ndarray, b: np.ndarray) -> float:
@@ -85,96 +52,14 @@ def _dot(a: np.ndarray, b: np.ndarray) -> float:
     return _ddot(a, b)
 
 
-def _solve_spd(H: list[list[float]], g: list[float], shift: float) -> list[float] | None:
-    """Solve ``(H + shift I) p = -g`` by Cholesky in plain Python (d is tiny, and a
-    numpy call costs more than the arithmetic); None if not positive definite."""
-    if len(g) == 3:
-        return _solve_spd3(H, g, shift)
-    d = len(g)
-    L = [[0.0] * d for _ in range(d)]
-    for i in range(d):
-        for j in range(i + 1):
-            acc = H[i][j] + (shift if i == j else 0.0)
-            for k in range(j):
-                acc -= L[i][k] * L[j][k]
-            if i == j:
-                if not acc > 0.0:  # also catches NaN
-                    return None
-                L[i][i] = math.sqrt(acc)
-            else:
-                L[i][j] = acc / L[j][j]
-    y = [0.0] * d
-    for i in range(d):
-        acc = -g[i]
-        for k in range(i):
-            acc -= L[i][k] * y[k]
-        y[i] = acc / L[i][i]
-    p = [0.0] * d
-    for i in reversed(range(d)):
-        acc = y[i]
-        for k in range(i + 1, d):
-            acc -= L[k][i] * p[k]
-        p[i] = acc / L[i][i]
-    return p
-
-
-def _solve_spd3(H: list[list[float]], g: list[float], shift: float) -> list[float] | None:
-    """:func:`_solve_spd` unrolled for d = 3 (the paper's latent dimension)."""
-    (h00, h01, h02), (_, h11, h12), (_, _, h22) = H
-    a = h00 + shift
-    if not a > 0.0:  # also catches NaN
-        return None
-    l00 = math.sqrt(a)
-    l10, l20 = h01 / l00, h02 / l00
-    a = h11 + shift - l10 * l10
-    if not a > 0.0:
-        return None
-    l11 = math.sqrt(a)
-    l21 = (h12 - l20 * l10) / l11
-    a = h22 + shift - l20 * l20 - l21 * l21
-    if not a > 0.0:
-        return None
-    l22 = math.sqrt(a)
-    y0 = -g[0] / l00
-    y1 = (-g[1] - l10 * y0) / l11
-    y2 = (-g[2] - l20 * y0 - l21 * y1) / l22
-    p2 = y2 / l22
-    p1 = (y1 - l21 * p2) / l11
-    p0 = (y0 - l10 * p1 - l20 * p2) / l00
-    return [p0, p1, p2]
-
-
-class _Target:
-    """One pose's data for the objective: centred values, masked weights, count."""
-
-    __slots__ = ("centred", "w2o", "n_obs", "observed")
-
-    def __init__(
-        self,
-        pose: np.ndarray,
-        observed: np.ndarray,
-        mean: np.ndarray,
-        w2: np.ndarray,
-        n_obs: int | None = None,
-    ):
-        self.observed = observed
-        self.n_obs = int(observed.sum()) if n_obs is None else n_obs
-        if self.n_obs == len(pose):
-            self.centred = pose - mean
-            self.w2o = w2
-        else:
-            self.centred = np.where(observed, pose - mean, 0.0)
-            self.w2o = np.where(observed, w2, 0.0)
-
-
-class FastGPDM:
-    """Arrays precomputed once per model for the Newton filter (see the module docstring).
+class FastPosterior:
+    """Arrays precomputed once per posterior for the Newton filter (see the module docstring).
 
     Not thread-safe: evaluations reuse work buffers.
 
     Parameters
     ----------
-    model : a fitted :class:`GPDM`.
+    posterior : the fitted state (:attr:`nao_gpdm.gpdm.GPDM.posterior_`).
     eig_rtol : eigen-directions of ``K_Y`` kept for values and gradients
         (``D_j > eig_rtol / beta3``).
     hess_rtol : the same for the Hessian, which only steers the iterations and
@@ -195,32 +80,33 @@ class FastGPDM:
 
     def __init__(
         self,
-        model: GPDM,
+        posterior: GPDMPosterior,
         eig_rtol: float = 1e-6,
         hess_rtol: float = 0.1,
         exact_tol: float = 1e-13,
         dyn_rtol: float = 1e-15,
         dyn_exact_tol: float = 1e-12,
     ) -> None:
-        rec, dyn = model.reconstruction_kernel_, model.dynamics_kernel_
-        X = np.ascontiguousarray(model.latent_, dtype=float)
+        self.posterior = posterior
+        rec, dyn = posterior.reconstruction_kernel, posterior.dynamics_kernel
+        X = np.ascontiguousarray(posterior.latent, dtype=float)
         self.X = X
         N, d = X.shape
         self.dim = d
-        self.n_joints = M = model.poses_.shape[1]
-        self.mean = np.ascontiguousarray(model.mean_, dtype=float)
-        self.w2 = np.ascontiguousarray(model.weights_, dtype=float) ** 2
-        self.noise_floor = float(model.noise_floor)
-        poses = np.asarray(model.poses_, dtype=float)  # centred
+        self.n_joints = M = posterior.n_joints
+        self.mean = np.ascontiguousarray(posterior.mean, dtype=float)
+        self.w2 = np.ascontiguousarray(posterior.weights, dtype=float) ** 2
+        self.noise_floor = float(posterior.noise_floor)
+        poses = np.asarray(posterior.centred_poses, dtype=float)
         # [Y^2, Y]: one product gives every training pose's weighted distance to a target.
         self._pose_moments = np.ascontiguousarray(np.hstack([poses**2, poses]))
         # The objective at every training latent is as cheap: their restored poses
         # y(x_i) and variances s(x_i) are fixed, so f(x_i) is one product of
         # [y_i^2 / (2 s_i), y_i / (2 s_i), 1 / (2 s_i), ln s_i / 2, x_i, |x_i|^2 / 2]
         # with coefficients from the target and the prior.
-        restored, restored_var = model.latent_to_pose(model.latent_, return_var=True)
-        restored = restored - model.mean_
-        train_s = restored_var[:, 0] * model.weights_[0] ** 2
+        restored, restored_var = posterior.latent_to_pose(posterior.latent)
+        restored = restored - posterior.mean
+        train_s = restored_var[:, 0] * posterior.weights[0] ** 2
         half_inv_s = (0.5 / train_s)[:, None]
         self._train_terms = np.ascontiguousarray(
             np.hstack(
@@ -254,7 +140,7 @@ class FastGPDM:
         self._moments = np.ascontiguousarray(
             np.column_stack([np.ones(N), X, *[X[:, a] * X[:, b] for a, b in pairs]])
         )
-        alpha = np.asarray(model._rec_alpha, dtype=float)  # K_Y^-1 Y, (N, M)
+        alpha = np.asarray(posterior.reconstruction_alpha, dtype=float)  # K_Y^-1 Y, (N, M)
         e, U = np.linalg.eigh(np.asarray(rec.gram(X).K))
         D = 1.0 / rec.noise - 1.0 / e  # >= 0 up to round-off, since e >= beta3
         order = np.argsort(-D)
@@ -291,10 +177,10 @@ class FastGPDM:
         self._c = np.empty(M + rh)
 
         # -- dynamics kernel --
-        X_in = np.ascontiguousarray(model._dyn_in, dtype=float)
+        X_in = np.ascontiguousarray(posterior.dynamics_inputs, dtype=float)
         self.X_in = X_in
         self.n_in = len(X_in)
-        dyn_alpha = np.asarray(model._dyn_alpha, dtype=float)  # K_X^-1 X_out
+        dyn_alpha = np.asarray(posterior.dynamics_alpha, dtype=float)  # K_X^-1 X_out
         self.dyn_var = dyn.variance
         self.dyn_linear = dyn.linear
         self.dyn_noise = dyn.noise
@@ -321,7 +207,7 @@ class FastGPDM:
         self._dyn_U_T = np.ascontiguousarray(U_x[:, :rx].T)
         self._dyn_U = np.ascontiguousarray(U_x[:, :rx])
         self._dyn_inv_e = np.ascontiguousarray(1.0 / e_x[:rx])
-        self.step_variance = float(model._step_variance)
+        self.step_variance = float(posterior.step_variance)
 
     @staticmethod
     def _augmented(X: np.ndarray, inv_l2: float) -> np.ndarray:
@@ -358,7 +244,7 @@ class FastGPDM:
         return np.dot(self._dyn_map, eb, out=out)
 
     def dynamics(self, x: np.ndarray) -> tuple[np.ndarray, float]:
-        """mu_X(x) and sigma_X^2(x) (floored like :meth:`GPDM.predict_next_latent`)."""
+        """mu_X(x) and sigma_X^2(x) (floored like :meth:`GPDMPosterior.predict_next_latent`)."""
         mean = self.dynamics_mean(x)
         k = self._eb[: self.n_in] + self.X_in @ (x * self.dyn_linear)
         var = self.dyn_var + self.dyn_linear * _dot(x, x) + self.dyn_noise
@@ -411,15 +297,13 @@ class FastGPDM:
             z, D = self.F_exact[M:] @ k, self.D_exact
         return max(self.k_self - kk / self.rec_noise + _dot(z, D * z), self.noise_floor)
 
-    def nearest_distances(self, target: _Target) -> np.ndarray:
+    def nearest_distances(self, target: InferenceTarget) -> np.ndarray:
         """Weighted squared distance of each training pose to the target's observed joints
         (up to a constant): sum_obs w_m^2 (Y_im^2 - 2 Y_im c_m)."""
         w2o = target.w2o
         return self._pose_moments @ np.concatenate((w2o, -2.0 * w2o * target.centred))
 
-    def training_values(
-        self, target: _Target, prior: tuple[np.ndarray, float] | None
-    ) -> np.ndarray:
+    def training_values(self, target: InferenceTarget, prior: LatentPrior | None) -> np.ndarray:
         """The objective at each training latent (N,), from the fixed y(x_i), s(x_i):
         sum_obs w_m^2 (c_m^2 - 2 c_m y_im + y_im^2) / (2 s_i) + n ln s_i / 2 + prior."""
         M, d = self.n_joints, self.dim
@@ -442,9 +326,7 @@ class FastGPDM:
         return values
 
     # -- the inference objective ----------------------------------------------------------
-    def value(
-        self, x: np.ndarray, target: _Target, prior: tuple[np.ndarray, float] | None
-    ) -> float:
+    def value(self, x: np.ndarray, target: InferenceTarget, prior: LatentPrior | None) -> float:
         """The masked objective at ``x``; keeps what :meth:`derivatives` needs.
 
         f(x) = sum_obs w_m^2 (y_m - y_m(x))^2 / (2 s) + n_obs/2 ln s [+ |x - mu|^2 / (2 v)],
@@ -565,8 +447,8 @@ class FastGPDM:
     def objective(
         self,
         x: np.ndarray,
-        target: _Target,
-        prior: tuple[np.ndarray, float] | None,
+        target: InferenceTarget,
+        prior: LatentPrior | None,
         order: int = 2,
     ) -> tuple[float, list[float] | None, list[list[float]] | None]:
         """Value and (``order`` 1: gradient; 2: and Hessian), as lists."""
@@ -579,8 +461,8 @@ class FastGPDM:
     def newton(
         self,
         x0: np.ndarray,
-        target: _Target,
-        prior: tuple[np.ndarray, float] | None,
+        target: InferenceTarget,
+        prior: LatentPrior | None,
         max_evaluations: int = 40,
         xtol: float = 1e-4,
         reuse: float = 1e-3,
@@ -617,20 +499,20 @@ class FastGPDM:
         g, H = self.derivatives(2 if fresh else 1)
         if not fresh:
             H = hessian
-        if not _all_finite(g, H):
+        if not all_finite(g, H):
             return None
         lengthscale = self.rec_lengthscale
         tol, reuse_size = xtol * lengthscale, reuse * lengthscale
         radius = lengthscale
         while evaluations < max_evaluations:
-            p = _solve_spd(H, g, 0.0)
+            p = solve_spd(H, g, 0.0)
             size = math.inf if p is None else math.sqrt(sum(v * v for v in p))
             if p is not None and max(abs(v) for v in p) <= tol:
                 self.last_hessian = H
                 # the quadratic model's value at the final point
                 return x + np.array(p), f + 0.5 * sum(a * b for a, b in zip(g, p)), evaluations
             if size > radius:
-                p = _trust_region_step(H, g, radius)
+                p = trust_region_step(H, g, radius)
                 size = radius
             predicted = -sum(a * b for a, b in zip(g, p)) - 0.5 * sum(
                 p[a] * H[a][b] * p[b] for a in range(self.dim) for b in range(self.dim)
@@ -651,7 +533,7 @@ class FastGPDM:
                     H_new = H
                 if unresolved and max(map(abs, g_new)) > max(map(abs, g)):
                     g_new = [math.nan]  # rejected
-                if _all_finite(g_new, H_new):
+                if all_finite(g_new, H_new):
                     x, f, g, H = x_new, f_new, g_new, H_new
                     fresh = not keep_hessian
                     if actual > 0.75 * predicted and size >= 0.99 * radius:
@@ -670,381 +552,3 @@ class FastGPDM:
             if radius < 1e-3 * tol:
                 return None
         return None
-
-
-def _trust_region_step(H: list[list[float]], g: list[float], radius: float) -> list[float]:
-    """argmin_p g.p + p^T H p / 2 subject to |p| <= radius (the 3-D subproblem solved
-    exactly): the Newton step if it is inside, else p(lam) = -(H + lam I)^-1 g with
-    |p(lam)| = radius and lam > -min eig(H)."""
-    mu, Q = np.linalg.eigh(np.array(H))
-    c = (Q.T @ np.array(g)).tolist()
-    mu = mu.tolist()
-    d = len(mu)
-
-    def norm(lam: float) -> float:
-        return math.sqrt(sum((c[i] / (mu[i] + lam)) ** 2 for i in range(d)))
-
-    lo = max(0.0, -mu[0])
-    scale = max(abs(mu[0]), abs(mu[-1]), 1e-300)
-    if mu[0] > 0.0 and norm(0.0) <= radius:
-        coeff = [-c[i] / mu[i] for i in range(d)]
-    elif abs(c[0]) > 1e-12 * math.sqrt(sum(v * v for v in c)) and norm(lo + 1e-12 * scale) > radius:
-        # Newton on phi(lam) = 1 / |p(lam)| - 1 / radius, almost linear in lam; from
-        # |p| > radius it increases lam monotonically to the root (More-Sorensen).
-        lam = lo + 1e-12 * scale
-        for _ in range(60):
-            size = norm(lam)
-            slope = sum(c[i] ** 2 / (mu[i] + lam) ** 3 for i in range(d)) / size**3
-            step = (1.0 / size - 1.0 / radius) / slope
-            lam -= step
-            if abs(step) <= 1e-13 * max(lam, 1e-300):
-                break
-        coeff = [-c[i] / (mu[i] + lam) for i in range(d)]
-    else:
-        # hard case: the lowest eigen-direction carries (almost) no gradient; move
-        # along it to the boundary
-        coeff = [0.0] + [-c[i] / (mu[i] + lo) for i in range(1, d)]
-        rest = radius**2 - sum(v * v for v in coeff)
-        coeff[0] = math.copysign(math.sqrt(max(rest, 0.0)), -c[0] if c[0] else 1.0)
-    return (Q @ np.array(coeff)).tolist()
-
-
-def _all_finite(g: list[float], H: list[list[float]] | None) -> bool:
-    total = sum(g) + (0.0 if H is None else sum(sum(row) for row in H))
-    return math.isfinite(total)
-
-
-class LatentFilter:
-    """Filter observed poses into latent points and predict ahead.
-
-    Not thread-safe (the solver reuses work buffers): one filter per stream.
-
-    Parameters
-    ----------
-    model : a fitted :class:`GPDM`.
-    horizon : number of poses predicted ahead (>= 1).
-    min_observed : fewest observed (finite) joints a pose needs; fewer raises ValueError.
-    solver : ``"newton"`` (the fast solver) or ``"scipy"`` (the reference:
-        :meth:`GPDM.infer_latent`, or L-BFGS-B on the masked objective, and the
-        GPDM's own prediction methods; for comparisons and benchmarks).
-    check_training : with a prior, also evaluate the objective at every training
-        latent (cheap: their restored poses and variances are fixed) and search from
-        the best of them too when it beats the optimum found from the prediction, so
-        a filter on a wrong branch of the trajectory (a push, a skipped stretch)
-        finds the motion again. :meth:`GPDM.infer_latent` does this with the single
-        training latent whose pose is nearest.
-    n_starts : without a prior (first pose, after :meth:`reset`), how many starts to
-        search from: the training latents with the lowest objective, keeping only
-        those more than one length-scale apart.
-
-    Attributes
-    ----------
-    latent_ : the last inferred latent (None before the first pose / after reset).
-    fallbacks_ : frames the Newton solver could not solve, solved by the scipy path.
-    checks_ : frames searched from a training latent as well (see ``check_training``).
-    n_steps_ : poses processed.
-    iterations_ : objective evaluations of the last :meth:`infer`.
-    """
-
-    def __init__(
-        self,
-        model: GPDM,
-        horizon: int = 10,
-        min_observed: int | None = None,
-        solver: str = "newton",
-        check_training: bool = True,
-        n_starts: int = 3,
-    ) -> None:
-        if not hasattr(model, "latent_"):
-            raise ValueError("the model is not fitted")
-        if not (isinstance(horizon, int | np.integer) and horizon >= 1):
-            raise ValueError(f"horizon must be an integer >= 1, got {horizon!r}")
-        if solver not in SOLVERS:
-            raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
-        if not (isinstance(n_starts, int | np.integer) and n_starts >= 1):
-            raise ValueError(f"n_starts must be an integer >= 1, got {n_starts!r}")
-        self.model = model
-        self.horizon = int(horizon)
-        n_joints = model.poses_.shape[1]
-        self.n_joints = n_joints
-        self.min_observed = (
-            max(1, (n_joints + 1) // 2) if min_observed is None else int(min_observed)
-        )
-        if not 1 <= self.min_observed <= n_joints:
-            raise ValueError(f"min_observed must be between 1 and {n_joints}, got {min_observed!r}")
-        self.solver = solver
-        self.check_training = bool(check_training)
-        self.n_starts = int(n_starts)
-        self.fast_ = FastGPDM(model)
-        self.latent_: np.ndarray | None = None
-        self.fallbacks_ = 0
-        self.checks_ = 0
-        self.n_steps_ = 0
-        self.iterations_ = 0
-        # (latent it was computed from, dynamics mean, prior variance) of the last step.
-        self._prior_cache: tuple[np.ndarray, np.ndarray, float] | None = None
-        self._hessian: list[list[float]] | None = None
-
-    def reset(self) -> None:
-        """Forget the previous latent (the next pose is inferred without a prior)."""
-        self.latent_ = None
-        self._prior_cache = None
-        self._hessian = None
-
-    # -- input checks -----------------------------------------------------------------
-    def _observed(self, pose: np.ndarray) -> np.ndarray:
-        pose = np.asarray(pose, dtype=float)
-        if pose.shape != (self.n_joints,):
-            raise ValueError(f"a pose must have {self.n_joints} joints, got shape {pose.shape}")
-        observed = np.isfinite(pose)
-        if int(observed.sum()) < self.min_observed:
-            raise ValueError(
-                f"only {int(observed.sum())} of {self.n_joints} joints are finite; "
-                f"at least {self.min_observed} are needed"
-            )
-        return observed
-
-    def _check_observed(self, pose: np.ndarray, observed: np.ndarray) -> np.ndarray:
-        observed = np.asarray(observed)
-        if observed.shape != (self.n_joints,) or observed.dtype != bool:
-            raise ValueError(
-                f"observed must be a boolean array of {self.n_joints} joints, got "
-                f"{observed.dtype} of shape {observed.shape}"
-            )
-        if not np.all(np.isfinite(pose[observed])):
-            raise ValueError("a joint marked observed is NaN or inf")
-        if int(observed.sum()) < self.min_observed:
-            raise ValueError(
-                f"only {int(observed.sum())} of {self.n_joints} joints are observed; "
-                f"at least {self.min_observed} are needed"
-            )
-        return observed
-
-    def _check_latent(self, latent: np.ndarray) -> np.ndarray:
-        latent = np.asarray(latent, dtype=float)
-        if latent.shape != (self.fast_.dim,):
-            raise ValueError(
-                f"a latent point must have {self.fast_.dim} coordinates, got shape {latent.shape}"
-            )
-        if not np.all(np.isfinite(latent)):
-            raise ValueError("the previous latent contains NaN or inf")
-        return latent
-
-    # -- inference ----------------------------------------------------------------------
-    def infer(
-        self,
-        pose: np.ndarray,
-        previous_latent: np.ndarray | None = None,
-        observed: np.ndarray | None = None,
-    ) -> np.ndarray:
-        """MAP latent of ``pose`` (METHOD.md §3); with ``previous_latent`` the prior
-        is ``N(mu_X(previous), sigma_X^2(previous) + step variance)`` as in
-        :meth:`GPDM.infer_latent`. Unobserved joints (NaN, or False in ``observed``)
-        drop out of the likelihood."""
-        pose = np.asarray(pose, dtype=float)
-        if pose.shape != (self.n_joints,):
-            raise ValueError(f"a pose must have {self.n_joints} joints, got shape {pose.shape}")
-        observed = (
-            self._observed(pose) if observed is None else self._check_observed(pose, observed)
-        )
-        prior = None
-        if previous_latent is not None:
-            mean, var = self.fast_.dynamics(self._check_latent(previous_latent))
-            prior = (mean, var + self.fast_.step_variance)
-        return self._infer(pose, observed, prior)
-
-    def _infer(
-        self, pose: np.ndarray, observed: np.ndarray, prior: tuple[np.ndarray, float] | None
-    ) -> np.ndarray:
-        fast = self.fast_
-        target = _Target(pose, observed, fast.mean, fast.w2)
-        if self.solver == "scipy":
-            self.iterations_ = 0
-            return self._scipy_infer(pose, target, prior)
-        best: tuple[np.ndarray, float, int] | None = None
-        evaluations = 0
-        if prior is not None:
-            # First step with the previous frame's Hessian: it moved little since.
-            best = fast.newton(prior[0], target, prior, hessian=self._hessian)
-            self._hessian = fast.last_hessian
-            if best is not None:
-                evaluations += best[2]
-                if self.check_training:
-                    # Another basin? The objective at every training latent is cheap.
-                    values = fast.training_values(target, prior)
-                    index = int(np.argmin(values))
-                    if values[index] < best[1]:
-                        self.checks_ += 1
-                        other = fast.newton(fast.X[index], target, prior)
-                        if other is not None:
-                            evaluations += other[2]
-                            if other[1] < best[1]:
-                                best = other
-        else:
-            values = fast.training_values(target, None)
-            candidates = np.argsort(values)[: max(10, 4 * self.n_starts)]
-            starts: list[np.ndarray] = []
-            for index in candidates:
-                x = fast.X[index]
-                if all(float(np.sum((x - s) ** 2)) > fast.rec_lengthscale**2 for s in starts):
-                    starts.append(x)
-                    if len(starts) == self.n_starts:
-                        break
-            for start in starts:
-                result = fast.newton(start, target, None)
-                if result is None:
-                    best = None  # a start that fails: let the reference decide
-                    break
-                evaluations += result[2]
-                if best is None or result[1] < best[1]:
-                    best = result
-        self.iterations_ = evaluations
-        if best is None or not np.all(np.isfinite(best[0])):
-            self.fallbacks_ += 1
-            return self._scipy_infer(pose, target, prior)
-        return best[0]
-
-    def _scipy_infer(
-        self, pose: np.ndarray, target: _Target, prior: tuple[np.ndarray, float] | None
-    ) -> np.ndarray:
-        """The reference: L-BFGS-B from the prior mean and the nearest training latent."""
-        fast = self.fast_
-        nearest = fast.X[int(np.argmin(fast.nearest_distances(target)))]
-        starts = [nearest] if prior is None else [prior[0], nearest]
-        if target.observed.all():
-            f = self.model._inference_objective(pose, prior)
-        else:
-            f = _masked_reference_objective(self.model, target, prior)
-        best_x, best_f = starts[0], np.inf
-        for start in starts:
-            result = minimize(f, start, jac=True, method="L-BFGS-B", options={"maxiter": 50})
-            if np.isfinite(result.fun) and np.all(np.isfinite(result.x)) and result.fun < best_f:
-                best_x, best_f = result.x, float(result.fun)
-        return np.array(best_x, dtype=float)
-
-    # -- one message --------------------------------------------------------------------
-    def step(self, pose: np.ndarray, horizon: int | None = None) -> FilterStep:
-        """Infer the latent of ``pose`` (using the previous one) and predict ahead.
-
-        ``horizon`` (default :attr:`horizon`) poses are predicted; 1 gives the next
-        pose only, which a caller with nobody to send the horizon to can ask for
-        (each further pose costs a dynamics step and a restored pose).
-        """
-        pose = np.asarray(pose, dtype=float)
-        observed = self._observed(pose)
-        n_ahead = self.horizon if horizon is None else int(horizon)
-        if n_ahead < 1:
-            raise ValueError(f"horizon must be >= 1, got {horizon!r}")
-        if self.solver == "scipy":
-            return self._step_reference(pose, observed, n_ahead)
-        fast = self.fast_
-        prior = None
-        if self.latent_ is not None:
-            cache = self._prior_cache
-            if cache is not None and cache[0] is self.latent_:
-                prior = (cache[1], cache[2])
-            else:  # latent_ was set from outside
-                mean, var = fast.dynamics(self._check_latent(self.latent_))
-                prior = (mean, var + fast.step_variance)
-        latent = self._infer(pose, observed, prior)
-        path = np.empty((n_ahead + 1, fast.dim))
-        path[0] = latent
-        path[1], variance = fast.dynamics(latent)
-        fast.rollout(path[1:])
-        if not math.isfinite(float(path.sum())):  # not with finite inputs; never emit it
-            raise np.linalg.LinAlgError("the dynamics produced a non-finite latent")
-        k = fast.rec_kernel_rows(path)
-        restored = fast.poses_of(k)
-        pose_variance = fast.latent_variance(k[1]) / fast.w2
-        # what the model does not represent about this pose, on the observed joints
-        base = pose - restored[0]
-        if not observed.all():
-            base[~observed] = 0.0
-        ahead = restored[1:]
-        ahead += base
-        self.latent_ = latent
-        self._prior_cache = (latent, path[1].copy(), variance + fast.step_variance)
-        self.n_steps_ += 1
-        return FilterStep(
-            latent=latent,
-            next_latent=path[1],
-            next_latent_variance=variance,
-            next_pose=ahead[0],
-            next_pose_variance=pose_variance,
-            horizon=ahead,
-            observed=observed,
-        )
-
-    def _step_reference(self, pose: np.ndarray, observed: np.ndarray, n_ahead: int) -> FilterStep:
-        """The scipy reference with the GPDM's own prediction methods."""
-        model = self.model
-        prior = None
-        if self.latent_ is not None:
-            mean, var = model.predict_next_latent(self.latent_)
-            prior = (mean, float(var) + model._step_variance)
-        if observed.all():
-            latent = model.infer_latent(pose, self.latent_)
-        else:
-            latent = self._infer(pose, observed, prior)
-        self.latent_ = latent
-        path = np.empty((n_ahead + 1, latent.shape[0]))
-        path[0] = latent
-        variance = 0.0
-        for i in range(n_ahead):
-            path[i + 1], var = model.predict_next_latent(path[i])
-            if i == 0:
-                variance = float(var)
-        restored, restored_var = model.latent_to_pose(path, return_var=True)
-        base = np.where(observed, pose - restored[0], 0.0)
-        ahead = restored[1:] + base
-        self.n_steps_ += 1
-        return FilterStep(
-            latent=latent,
-            next_latent=path[1],
-            next_latent_variance=variance,
-            next_pose=ahead[0],
-            next_pose_variance=restored_var[1],
-            horizon=ahead,
-            observed=observed,
-        )
-
-    # -- generation ---------------------------------------------------------------------
-    def generate(self, start_latent: np.ndarray, n_steps: int) -> tuple[np.ndarray, np.ndarray]:
-        """The dynamics' mean rollout from ``start_latent`` (``n_steps + 1`` latents,
-        as :meth:`GPDM.rollout`) and the restored poses (unclamped)."""
-        if not (isinstance(n_steps, int | np.integer) and n_steps >= 0):
-            raise ValueError(f"n_steps must be a non-negative integer, got {n_steps!r}")
-        fast = self.fast_
-        path = np.empty((int(n_steps) + 1, fast.dim))
-        path[0] = self._check_latent(start_latent)
-        fast.rollout(path)
-        return path, fast.poses_of(fast.rec_kernel_rows(path))
-
-
-def _masked_reference_objective(model: GPDM, target: _Target, prior):
-    """The inference objective over the observed joints only, with the model's
-    explicit K_Y^-1 (the scipy reference path for a pose with missing joints)."""
-    rec = model.reconstruction_kernel_
-    inv_l2 = 1.0 / rec.lengthscale**2
-    k_self = rec.variance + rec.noise
-    X, K_inv, alpha = model.latent_, model._rec_inv, model._rec_alpha
-    w2o, centred, n = target.w2o, target.centred, target.n_obs
-
-    def f(x: np.ndarray) -> tuple[float, np.ndarray]:
-        diff = X - x
-        k = rec.variance * np.exp(-0.5 * inv_l2 * np.einsum("ij,ij->i", diff, diff))
-        J = diff * (k * inv_l2)[:, None]
-        Kk = K_inv @ k
-        s = max(k_self - k @ Kk, model.noise_floor)
-        r = centred - k @ alpha
-        q = float(np.sum(w2o * r * r))
-        value = 0.5 * q / s + 0.5 * n * np.log(s)
-        ds = -2.0 * (Kk @ J)
-        grad = -((w2o * r) @ (alpha.T @ J)) / s + (0.5 * n / s - 0.5 * q / s**2) * ds
-        if prior is not None:
-            dx = x - prior[0]
-            value += 0.5 * float(dx @ dx) / prior[1]
-            grad = grad + dx / prior[1]
-        return value, grad
-
-    return f

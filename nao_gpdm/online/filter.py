@@ -1,0 +1,362 @@
+"""Online latent filtering and next-state prediction for a fitted GPDM (ROS-free).
+
+The predictor node is a thin adapter over :class:`LatentFilter`: each incoming
+pose (radians, in the model's joint order, NaN for a joint the message did not
+carry) goes through :meth:`LatentFilter.step`, which infers the current latent
+(METHOD.md §3, the previous latent as prior), moves it one and ``horizon`` steps
+with the dynamics mean, and restores the poses. :meth:`GPDM.predict_ahead
+<nao_gpdm.gpdm.GPDM.predict_ahead>`, the evaluation, the study and the demo
+predict through the same method, so every reported error is the predictor's.
+
+Joints that are not observed drop out of the likelihood: the sum runs over the
+observed joints and the ``M/2 ln s`` term uses their count.
+
+If the Newton solver (:class:`nao_gpdm.online.fast.FastPosterior`) fails
+(non-finite values, no convergence) the frame is solved by the scipy reference
+(:meth:`GPDMPosterior.reference_infer <nao_gpdm.posterior.GPDMPosterior.reference_infer>`)
+instead and ``fallbacks_`` counts it. A filter never returns a non-finite latent.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from nao_gpdm.online.fast import FastPosterior
+from nao_gpdm.posterior import GPDMPosterior, InferenceTarget, LatentPrior
+
+__all__ = ["PRIORS", "SOLVERS", "FilterStep", "LatentFilter"]
+
+SOLVERS = ("newton", "scipy")
+PRIORS = ("widened", "spec")
+
+
+@dataclass(frozen=True)
+class FilterStep:
+    """What one observed pose gives (poses in the model's joint order, radians).
+
+    ``next_pose`` and ``horizon`` are the observed pose plus the restored change
+    (see :meth:`nao_gpdm.gpdm.GPDM.predict_ahead`); joints that were not observed get the
+    restored pose itself. ``horizon[i]`` is the pose ``i + 1`` steps ahead, so
+    ``horizon[0] == next_pose``. Nothing is clamped here: the joint limits are
+    the adapter's business.
+    """
+
+    latent: np.ndarray  # (d,)
+    next_latent: np.ndarray  # (d,)
+    next_latent_variance: float  # sigma_X^2 of the dynamics prediction
+    next_pose: np.ndarray  # (M,)
+    next_pose_variance: np.ndarray  # (M,) restored-pose variance at next_latent
+    horizon: np.ndarray  # (horizon, M)
+    observed: np.ndarray  # (M,) bool, the joints the pose carried
+
+
+class LatentFilter:
+    """Filter observed poses into latent points and predict ahead.
+
+    Not thread-safe (the solver reuses work buffers): one filter per stream.
+
+    Parameters
+    ----------
+    model : a fitted :class:`~nao_gpdm.gpdm.GPDM`, or its
+        :class:`~nao_gpdm.posterior.GPDMPosterior`.
+    horizon : number of poses predicted ahead (>= 1).
+    min_observed : fewest observed (finite) joints a pose needs; fewer raises ValueError.
+    solver : ``"newton"`` (the fast solver) or ``"scipy"`` (the reference:
+        :meth:`GPDMPosterior.reference_infer` and the posterior's own predictive
+        equations; for comparisons and benchmarks).
+    check_training : with a prior, also evaluate the objective at every training
+        latent (cheap: their restored poses and variances are fixed) and search from
+        the best of them too when it beats the optimum found from the prediction, so
+        a filter on a wrong branch of the trajectory (a push, a skipped stretch)
+        finds the motion again. The reference does this with the single training
+        latent whose pose is nearest.
+    n_starts : without a prior (first pose, after :meth:`reset`), how many starts to
+        search from: the training latents with the lowest objective, keeping only
+        those more than one length-scale apart.
+    prior : the variance of the dynamics prior on the next latent. ``"widened"``
+        (default): ``sigma_X^2(x_prev)`` plus the mean squared training step, a
+        deviation from METHOD.md §3 (see :meth:`nao_gpdm.gpdm.GPDM.infer_latent`
+        for why); ``"spec"``: ``sigma_X^2(x_prev)`` alone, the spec's formula.
+    fast : a :class:`FastPosterior` of the same posterior to share (its arrays take
+        a fraction of a second to build); None builds one.
+
+    Attributes
+    ----------
+    latent_ : the last inferred latent (None before the first pose / after reset).
+    fallbacks_ : frames the Newton solver could not solve, solved by the scipy path.
+    checks_ : frames searched from a training latent as well (see ``check_training``).
+    n_steps_ : poses processed.
+    iterations_ : objective evaluations of the last :meth:`infer`.
+    """
+
+    def __init__(
+        self,
+        model: GPDMPosterior | object,
+        horizon: int = 10,
+        min_observed: int | None = None,
+        solver: str = "newton",
+        check_training: bool = True,
+        n_starts: int = 3,
+        prior: str = "widened",
+        fast: FastPosterior | None = None,
+    ) -> None:
+        # A GPDM is taken by its posterior: the filter depends on the fitted state only.
+        posterior = getattr(model, "posterior_", model)
+        if not isinstance(posterior, GPDMPosterior):
+            raise ValueError("the model is not fitted")
+        if not (isinstance(horizon, int | np.integer) and horizon >= 1):
+            raise ValueError(f"horizon must be an integer >= 1, got {horizon!r}")
+        if solver not in SOLVERS:
+            raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
+        if not (isinstance(n_starts, int | np.integer) and n_starts >= 1):
+            raise ValueError(f"n_starts must be an integer >= 1, got {n_starts!r}")
+        if prior not in PRIORS:
+            raise ValueError(f"prior must be one of {PRIORS}, got {prior!r}")
+        if fast is not None and fast.posterior is not posterior:
+            raise ValueError("fast was built for another posterior")
+        self.posterior = posterior
+        self.horizon = int(horizon)
+        n_joints = posterior.n_joints
+        self.n_joints = n_joints
+        self.min_observed = (
+            max(1, (n_joints + 1) // 2) if min_observed is None else int(min_observed)
+        )
+        if not 1 <= self.min_observed <= n_joints:
+            raise ValueError(f"min_observed must be between 1 and {n_joints}, got {min_observed!r}")
+        self.solver = solver
+        self.check_training = bool(check_training)
+        self.n_starts = int(n_starts)
+        self.fast_ = fast if fast is not None else FastPosterior(posterior)
+        self.prior = prior
+        self._prior_widening = self.fast_.step_variance if prior == "widened" else 0.0
+        self.latent_: np.ndarray | None = None
+        self.fallbacks_ = 0
+        self.checks_ = 0
+        self.n_steps_ = 0
+        self.iterations_ = 0
+        # (latent it was computed from, dynamics mean, prior variance) of the last step.
+        self._prior_cache: tuple[np.ndarray, np.ndarray, float] | None = None
+        self._hessian: list[list[float]] | None = None
+
+    def reset(self) -> None:
+        """Forget the previous latent (the next pose is inferred without a prior)."""
+        self.latent_ = None
+        self._prior_cache = None
+        self._hessian = None
+
+    # -- input checks -----------------------------------------------------------------
+    def _observed(self, pose: np.ndarray) -> np.ndarray:
+        pose = np.asarray(pose, dtype=float)
+        if pose.shape != (self.n_joints,):
+            raise ValueError(f"a pose must have {self.n_joints} joints, got shape {pose.shape}")
+        observed = np.isfinite(pose)
+        if int(observed.sum()) < self.min_observed:
+            raise ValueError(
+                f"only {int(observed.sum())} of {self.n_joints} joints are finite; "
+                f"at least {self.min_observed} are needed"
+            )
+        return observed
+
+    def _check_observed(self, pose: np.ndarray, observed: np.ndarray) -> np.ndarray:
+        observed = np.asarray(observed)
+        if observed.shape != (self.n_joints,) or observed.dtype != bool:
+            raise ValueError(
+                f"observed must be a boolean array of {self.n_joints} joints, got "
+                f"{observed.dtype} of shape {observed.shape}"
+            )
+        if not np.all(np.isfinite(pose[observed])):
+            raise ValueError("a joint marked observed is NaN or inf")
+        if int(observed.sum()) < self.min_observed:
+            raise ValueError(
+                f"only {int(observed.sum())} of {self.n_joints} joints are observed; "
+                f"at least {self.min_observed} are needed"
+            )
+        return observed
+
+    def _check_latent(self, latent: np.ndarray) -> np.ndarray:
+        latent = np.asarray(latent, dtype=float)
+        if latent.shape != (self.fast_.dim,):
+            raise ValueError(
+                f"a latent point must have {self.fast_.dim} coordinates, got shape {latent.shape}"
+            )
+        if not np.all(np.isfinite(latent)):
+            raise ValueError("the previous latent contains NaN or inf")
+        return latent
+
+    # -- inference ----------------------------------------------------------------------
+    def infer(
+        self,
+        pose: np.ndarray,
+        previous_latent: np.ndarray | None = None,
+        observed: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """MAP latent of ``pose`` (METHOD.md §3); with ``previous_latent`` the prior
+        is ``N(mu_X(previous), sigma_X^2(previous) + step variance)`` as in
+        :meth:`nao_gpdm.gpdm.GPDM.infer_latent`. Unobserved joints (NaN, or False in ``observed``)
+        drop out of the likelihood."""
+        pose = np.asarray(pose, dtype=float)
+        if pose.shape != (self.n_joints,):
+            raise ValueError(f"a pose must have {self.n_joints} joints, got shape {pose.shape}")
+        observed = (
+            self._observed(pose) if observed is None else self._check_observed(pose, observed)
+        )
+        prior = None
+        if previous_latent is not None:
+            mean, var = self.fast_.dynamics(self._check_latent(previous_latent))
+            prior = (mean, var + self._prior_widening)
+        return self._infer(pose, observed, prior)
+
+    def _infer(
+        self, pose: np.ndarray, observed: np.ndarray, prior: LatentPrior | None
+    ) -> np.ndarray:
+        fast = self.fast_
+        target = InferenceTarget(pose, observed, fast.mean, fast.w2)
+        if self.solver == "scipy":
+            self.iterations_ = 0
+            return self._scipy_infer(pose, target, prior)
+        best: tuple[np.ndarray, float, int] | None = None
+        evaluations = 0
+        if prior is not None:
+            # First step with the previous frame's Hessian: it moved little since.
+            best = fast.newton(prior[0], target, prior, hessian=self._hessian)
+            self._hessian = fast.last_hessian
+            if best is not None:
+                evaluations += best[2]
+                if self.check_training:
+                    # Another basin? The objective at every training latent is cheap.
+                    values = fast.training_values(target, prior)
+                    index = int(np.argmin(values))
+                    if values[index] < best[1]:
+                        self.checks_ += 1
+                        other = fast.newton(fast.X[index], target, prior)
+                        if other is not None:
+                            evaluations += other[2]
+                            if other[1] < best[1]:
+                                best = other
+        else:
+            values = fast.training_values(target, None)
+            candidates = np.argsort(values)[: max(10, 4 * self.n_starts)]
+            starts: list[np.ndarray] = []
+            for index in candidates:
+                x = fast.X[index]
+                if all(float(np.sum((x - s) ** 2)) > fast.rec_lengthscale**2 for s in starts):
+                    starts.append(x)
+                    if len(starts) == self.n_starts:
+                        break
+            for start in starts:
+                result = fast.newton(start, target, None)
+                if result is None:
+                    best = None  # a start that fails: let the reference decide
+                    break
+                evaluations += result[2]
+                if best is None or result[1] < best[1]:
+                    best = result
+        self.iterations_ = evaluations
+        if best is None or not np.all(np.isfinite(best[0])):
+            self.fallbacks_ += 1
+            return self._scipy_infer(pose, target, prior)
+        return best[0]
+
+    def _scipy_infer(
+        self, pose: np.ndarray, target: InferenceTarget, prior: LatentPrior | None
+    ) -> np.ndarray:
+        return self.posterior.reference_infer(target, prior)
+
+    # -- one message --------------------------------------------------------------------
+    def step(self, pose: np.ndarray, horizon: int | None = None) -> FilterStep:
+        """Infer the latent of ``pose`` (using the previous one) and predict ahead.
+
+        ``horizon`` (default :attr:`horizon`) poses are predicted; 1 gives the next
+        pose only, which a caller with nobody to send the horizon to can ask for
+        (each further pose costs a dynamics step and a restored pose).
+        """
+        pose = np.asarray(pose, dtype=float)
+        observed = self._observed(pose)
+        n_ahead = self.horizon if horizon is None else int(horizon)
+        if n_ahead < 1:
+            raise ValueError(f"horizon must be >= 1, got {horizon!r}")
+        if self.solver == "scipy":
+            return self._step_reference(pose, observed, n_ahead)
+        fast = self.fast_
+        prior = None
+        if self.latent_ is not None:
+            cache = self._prior_cache
+            if cache is not None and cache[0] is self.latent_:
+                prior = (cache[1], cache[2])
+            else:  # latent_ was set from outside
+                mean, var = fast.dynamics(self._check_latent(self.latent_))
+                prior = (mean, var + self._prior_widening)
+        latent = self._infer(pose, observed, prior)
+        path = np.empty((n_ahead + 1, fast.dim))
+        path[0] = latent
+        path[1], variance = fast.dynamics(latent)
+        fast.rollout(path[1:])
+        if not math.isfinite(float(path.sum())):  # not with finite inputs; never emit it
+            raise np.linalg.LinAlgError("the dynamics produced a non-finite latent")
+        k = fast.rec_kernel_rows(path)
+        restored = fast.poses_of(k)
+        pose_variance = fast.latent_variance(k[1]) / fast.w2
+        # what the model does not represent about this pose, on the observed joints
+        base = pose - restored[0]
+        if not observed.all():
+            base[~observed] = 0.0
+        ahead = restored[1:]
+        ahead += base
+        self.latent_ = latent
+        self._prior_cache = (latent, path[1].copy(), variance + self._prior_widening)
+        self.n_steps_ += 1
+        return FilterStep(
+            latent=latent,
+            next_latent=path[1],
+            next_latent_variance=variance,
+            next_pose=ahead[0],
+            next_pose_variance=pose_variance,
+            horizon=ahead,
+            observed=observed,
+        )
+
+    def _step_reference(self, pose: np.ndarray, observed: np.ndarray, n_ahead: int) -> FilterStep:
+        """The scipy reference with the posterior's own predictive equations."""
+        posterior = self.posterior
+        prior = None
+        if self.latent_ is not None:
+            mean, var = posterior.predict_next_latent(self._check_latent(self.latent_)[None])
+            prior = (mean[0], float(var[0]) + self._prior_widening)
+        latent = self._infer(pose, observed, prior)
+        self.latent_ = latent
+        path = np.empty((n_ahead + 1, latent.shape[0]))
+        path[0] = latent
+        variance = 0.0
+        for i in range(n_ahead):
+            mean, var = posterior.predict_next_latent(path[i : i + 1])
+            path[i + 1] = mean[0]
+            if i == 0:
+                variance = float(var[0])
+        restored, restored_var = posterior.latent_to_pose(path)
+        base = np.where(observed, pose - restored[0], 0.0)
+        ahead = restored[1:] + base
+        self.n_steps_ += 1
+        return FilterStep(
+            latent=latent,
+            next_latent=path[1],
+            next_latent_variance=variance,
+            next_pose=ahead[0],
+            next_pose_variance=restored_var[1],
+            horizon=ahead,
+            observed=observed,
+        )
+
+    # -- generation ---------------------------------------------------------------------
+    def generate(self, start_latent: np.ndarray, n_steps: int) -> tuple[np.ndarray, np.ndarray]:
+        """The dynamics' mean rollout from ``start_latent`` (``n_steps + 1`` latents,
+        as :meth:`nao_gpdm.gpdm.GPDM.rollout`) and the restored poses (unclamped)."""
+        if not (isinstance(n_steps, int | np.integer) and n_steps >= 0):
+            raise ValueError(f"n_steps must be a non-negative integer, got {n_steps!r}")
+        fast = self.fast_
+        path = np.empty((int(n_steps) + 1, fast.dim))
+        path[0] = self._check_latent(start_latent)
+        fast.rollout(path)
+        return path, fast.poses_of(fast.rec_kernel_rows(path))

@@ -1,0 +1,295 @@
+"""The fitted state of a GPDM as one frozen object: what every prediction reads.
+
+:class:`GPDMPosterior` holds the learned latent trajectory, the centred training
+poses, the joint weights W, copies of both kernels and the factorisations the
+predictive equations of METHOD.md §3 need. It is built once, by
+:meth:`GPDM.fit <nao_gpdm.gpdm.GPDM.fit>` or by :func:`nao_gpdm.model_io.load_model`,
+and never changes afterwards (its arrays are read-only), so the estimator, the
+online filter (:mod:`nao_gpdm.online`) and the model files share it without
+reaching into each other's private state.
+
+It also owns the one inference objective (the latent of an observed pose,
+METHOD.md §3), with joints that were not observed left out of the likelihood;
+the online filter's fast solver and the scipy reference both minimise it.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import lapack
+from scipy.optimize import minimize
+
+from nao_gpdm.latent_kernels import DynamicsKernel, ReconstructionKernel
+
+__all__ = ["GPDMPosterior", "InferenceTarget", "LatentPrior", "cholesky", "dynamics_pairs"]
+
+#: ``(mean, variance)`` of the isotropic Gaussian prior on a latent point.
+LatentPrior = tuple[np.ndarray, float]
+
+
+def cholesky(K: np.ndarray) -> np.ndarray:
+    """Lower Cholesky factor, overwriting ``K`` (Fortran order).
+
+    Raises:
+        numpy.linalg.LinAlgError: ``K`` is not positive definite.
+    """
+    L, info = lapack.dpotrf(K, lower=1, clean=0, overwrite_a=1)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"kernel matrix is not positive definite (dpotrf info={info})")
+    return L
+
+
+def _symmetric_inverse(K: np.ndarray) -> np.ndarray:
+    K_inv, info = lapack.dpotri(cholesky(K), lower=1)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"dpotri failed (info={info})")
+    K_inv = np.tril(K_inv)
+    return K_inv + np.tril(K_inv, -1).T
+
+
+def dynamics_pairs(sequence_lengths: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+    """Row indices ``(inputs, outputs)`` of the dynamics pairs (t, t+1) inside each
+    sequence of the stacked latent; no pair crosses a sequence boundary (METHOD.md §3)."""
+    starts = np.cumsum([0, *list(sequence_lengths)[:-1]])
+    inputs = np.concatenate(
+        [np.arange(s, s + n - 1) for s, n in zip(starts, sequence_lengths)]
+    ).astype(np.intp)
+    return inputs, inputs + 1
+
+
+def _frozen(array: np.ndarray, dtype: type = float) -> np.ndarray:
+    out = np.array(array, dtype=dtype, copy=True)
+    out.setflags(write=False)
+    return out
+
+
+class InferenceTarget:
+    """One observed pose, prepared for the inference objective.
+
+    ``centred`` is the pose minus the training mean, 0 where not observed;
+    ``w2o`` the squared joint weights, 0 where not observed; ``n_obs`` the
+    number of observed joints (the ``M/2 ln sigma^2`` term counts only those).
+    """
+
+    __slots__ = ("centred", "w2o", "n_obs", "observed")
+
+    def __init__(
+        self,
+        pose: np.ndarray,
+        observed: np.ndarray,
+        mean: np.ndarray,
+        w2: np.ndarray,
+        n_obs: int | None = None,
+    ) -> None:
+        self.observed = observed
+        self.n_obs = int(observed.sum()) if n_obs is None else n_obs
+        if self.n_obs == len(pose):
+            self.centred = pose - mean
+            self.w2o = w2
+        else:
+            self.centred = np.where(observed, pose - mean, 0.0)
+            self.w2o = np.where(observed, w2, 0.0)
+
+
+@dataclass(frozen=True, eq=False)
+class GPDMPosterior:
+    """Everything a fitted GPDM predicts from (METHOD.md §3), read-only.
+
+    Build it with :meth:`from_fit`; the derived fields are computed there.
+
+    Attributes
+    ----------
+    latent : (N, d) learned latent trajectory, sequences stacked.
+    centred_poses : (N, M) training poses minus ``mean``.
+    mean : (M,) training mean pose.
+    weights : (M,) joint weights W.
+    sequence_lengths : (S,) frames of each training sequence.
+    reconstruction_kernel, dynamics_kernel : copies of the fitted kernels.
+    noise_floor : lower bound of every predictive variance.
+    dynamics_inputs, dynamics_outputs : (N - S, d) the pairs (x_t, x_{t+1}).
+    reconstruction_inverse : (N, N) K_Y^-1.
+    reconstruction_alpha : (N, M) K_Y^-1 Y.
+    dynamics_inverse : (N - S, N - S) K_X^-1.
+    dynamics_alpha : (N - S, d) K_X^-1 X_out.
+    step_variance : mean squared latent step per dimension (the online filter's
+        prior adds it; see :meth:`nao_gpdm.gpdm.GPDM.infer_latent`).
+    """
+
+    latent: np.ndarray
+    centred_poses: np.ndarray
+    mean: np.ndarray
+    weights: np.ndarray
+    sequence_lengths: np.ndarray
+    reconstruction_kernel: ReconstructionKernel
+    dynamics_kernel: DynamicsKernel
+    noise_floor: float
+    dynamics_inputs: np.ndarray
+    dynamics_outputs: np.ndarray
+    reconstruction_inverse: np.ndarray
+    reconstruction_alpha: np.ndarray
+    dynamics_inverse: np.ndarray
+    dynamics_alpha: np.ndarray
+    step_variance: float
+
+    @classmethod
+    def from_fit(
+        cls,
+        latent: np.ndarray,
+        centred_poses: np.ndarray,
+        mean: np.ndarray,
+        weights: np.ndarray,
+        sequence_lengths: Sequence[int],
+        reconstruction_kernel: ReconstructionKernel,
+        dynamics_kernel: DynamicsKernel,
+        noise_floor: float,
+    ) -> GPDMPosterior:
+        """Factor the kernel matrices of a fitted state once; every prediction reuses them.
+
+        Raises:
+            ValueError: arrays whose shapes disagree, or that hold NaN or inf.
+            numpy.linalg.LinAlgError: a kernel matrix that is not positive definite.
+        """
+        latent = _frozen(latent)
+        centred_poses = _frozen(centred_poses)
+        lengths = _frozen(sequence_lengths, dtype=np.int64)
+        n_frames = centred_poses.shape[0]
+        if latent.ndim != 2 or latent.shape[0] != n_frames or int(lengths.sum()) != n_frames:
+            raise ValueError("latent, poses and sequence lengths disagree in size")
+        mean, weights = _frozen(mean), _frozen(weights)
+        if mean.shape != (centred_poses.shape[1],) or weights.shape != mean.shape:
+            raise ValueError("mean and weights must have one entry per joint")
+        for name, array in (("latent", latent), ("poses", centred_poses), ("weights", weights)):
+            if not np.all(np.isfinite(array)):
+                raise ValueError(f"{name} contains NaN or inf")
+        rec, dyn = copy.deepcopy(reconstruction_kernel), copy.deepcopy(dynamics_kernel)
+        in_index, out_index = dynamics_pairs(lengths)
+        dynamics_inputs, dynamics_outputs = latent[in_index], latent[out_index]
+        rec_inv = _symmetric_inverse(rec.gram(latent).K)
+        dyn_inv = _symmetric_inverse(dyn.gram(dynamics_inputs).K)
+        steps = dynamics_outputs - dynamics_inputs
+        return cls(
+            latent=latent,
+            centred_poses=centred_poses,
+            mean=mean,
+            weights=weights,
+            sequence_lengths=lengths,
+            reconstruction_kernel=rec,
+            dynamics_kernel=dyn,
+            noise_floor=float(noise_floor),
+            dynamics_inputs=_frozen(dynamics_inputs),
+            dynamics_outputs=_frozen(dynamics_outputs),
+            reconstruction_inverse=_frozen(rec_inv),
+            reconstruction_alpha=_frozen(rec_inv @ centred_poses),
+            dynamics_inverse=_frozen(dyn_inv),
+            dynamics_alpha=_frozen(dyn_inv @ dynamics_outputs),
+            step_variance=float(np.mean(steps**2)),
+        )
+
+    # -- sizes ------------------------------------------------------------------------------
+    @property
+    def n_frames(self) -> int:
+        return int(self.latent.shape[0])
+
+    @property
+    def n_joints(self) -> int:
+        return int(self.centred_poses.shape[1])
+
+    @property
+    def n_components(self) -> int:
+        return int(self.latent.shape[1])
+
+    # -- predictive equations (METHOD.md §3) --------------------------------------------------
+    def predict_next_latent(self, latent: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Mean mu_X(x) and isotropic variance sigma_X^2(x) of the next latent, for rows ``x``."""
+        dyn = self.dynamics_kernel
+        k = dyn.cross(self.dynamics_inputs, latent)
+        mean = k.T @ self.dynamics_alpha
+        var = dyn.diag(latent) - np.einsum("ij,ij->j", k, self.dynamics_inverse @ k)
+        return mean, np.maximum(var, self.noise_floor)
+
+    def latent_to_pose(self, latent: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Restored poses y(x) and per-joint variances sigma_Y^2(x) / w_m^2, for rows ``x``."""
+        rec = self.reconstruction_kernel
+        k = rec.cross(self.latent, latent)
+        pose = self.mean + k.T @ self.reconstruction_alpha
+        var = rec.diag(latent) - np.einsum("ij,ij->j", k, self.reconstruction_inverse @ k)
+        var = np.maximum(var, self.noise_floor)[:, None] / self.weights**2
+        return pose, var
+
+    def dynamics_prior(self, previous_latent: np.ndarray) -> LatentPrior:
+        """The inference prior given the previous latent: ``N(mu_X(x), sigma_X^2(x) +
+        step_variance)`` (see :meth:`nao_gpdm.gpdm.GPDM.infer_latent` for why the
+        step variance is added)."""
+        mean, var = self.predict_next_latent(np.atleast_2d(previous_latent))
+        return mean[0], float(var[0]) + self.step_variance
+
+    # -- inference of the latent of an observed pose ------------------------------------------
+    def target(self, pose: np.ndarray, observed: np.ndarray | None = None) -> InferenceTarget:
+        """``pose`` (model joint order; NaN or ``observed`` False = not observed) prepared
+        for :meth:`inference_objective`."""
+        pose = np.asarray(pose, dtype=float)
+        if observed is None:
+            observed = np.isfinite(pose)
+        return InferenceTarget(pose, observed, self.mean, self.weights**2)
+
+    def inference_objective(
+        self, target: InferenceTarget, prior: LatentPrior | None = None
+    ) -> Callable[[np.ndarray], tuple[float, np.ndarray]]:
+        """f(x) and its gradient: the negative log posterior of a latent point x given
+        the observed joints of ``target`` (METHOD.md §3),
+
+            f(x) = sum_obs w_m^2 (y_m - y_m(x))^2 / (2 s) + n_obs/2 ln s [+ |x - mu|^2 / (2 v)],
+
+        s = sigma_Y^2(x), with ``prior = (mu, v)`` when a previous latent is known.
+        """
+        rec = self.reconstruction_kernel
+        inv_l2 = 1.0 / rec.lengthscale**2
+        k_self = rec.variance + rec.noise
+        X, K_inv, alpha = self.latent, self.reconstruction_inverse, self.reconstruction_alpha
+        w2o, centred, n_obs = target.w2o, target.centred, target.n_obs
+        floor = self.noise_floor
+
+        def f(x: np.ndarray) -> tuple[float, np.ndarray]:
+            diff = X - x
+            k = rec.variance * np.exp(-0.5 * inv_l2 * np.einsum("ij,ij->i", diff, diff))
+            J = diff * (k * inv_l2)[:, None]  # dk/dx
+            Kk = K_inv @ k
+            s = max(k_self - k @ Kk, floor)
+            r = centred - k @ alpha
+            q = float(np.sum(w2o * r * r))
+            value = 0.5 * q / s + 0.5 * n_obs * np.log(s)
+            ds = -2.0 * (Kk @ J)
+            grad = -((w2o * r) @ (alpha.T @ J)) / s + (0.5 * n_obs / s - 0.5 * q / s**2) * ds
+            if prior is not None:
+                dx = x - prior[0]
+                value += 0.5 * float(dx @ dx) / prior[1]
+                grad = grad + dx / prior[1]
+            return value, grad
+
+        return f
+
+    def nearest_training_latent(self, target: InferenceTarget) -> np.ndarray:
+        """The training latent whose pose is nearest to the target's observed joints
+        (weighted by W)."""
+        diff = self.centred_poses - target.centred
+        return self.latent[np.argmin(np.einsum("ij,ij,j->i", diff, diff, target.w2o))]
+
+    def reference_infer(
+        self, target: InferenceTarget, prior: LatentPrior | None = None
+    ) -> np.ndarray:
+        """The latent of one pose by scipy's L-BFGS-B on :meth:`inference_objective`,
+        from the nearest training latent (and, with a prior, from its mean), keeping
+        the best finite optimum: the reference the online filter is tested against."""
+        nearest = self.nearest_training_latent(target)
+        starts = [nearest] if prior is None else [prior[0], nearest]
+        f = self.inference_objective(target, prior)
+        best_x, best_f = np.array(starts[0], dtype=float), np.inf
+        for start in starts:
+            result = minimize(f, start, jac=True, method="L-BFGS-B", options={"maxiter": 50})
+            if np.isfinite(result.fun) and np.all(np.isfinite(result.x)) and result.fun < best_f:
+                best_x, best_f = np.array(result.x, dtype=float), float(result.fun)
+        return best_x
