@@ -31,11 +31,18 @@ from nao_gpdm.base import ParamsMixin
 from nao_gpdm.exceptions import NotFittedError
 from nao_gpdm.latent_kernels import NOISE_FLOOR, DynamicsKernel, KernelTerms, ReconstructionKernel
 from nao_gpdm.metrics import as_sequences
-from nao_gpdm.posterior import GPDMPosterior, cholesky, dynamics_pairs
+from nao_gpdm.posterior import (
+    GPDMPosterior,
+    cholesky,
+    dynamics_pairs,
+    first_frames,
+    lagged_inputs,
+)
 
 log = logging.getLogger(__name__)
 
 OPTIMIZERS = ("L-BFGS-B", "CG", "BFGS")
+DYNAMICS_ORDERS = (1, 2)
 
 
 @dataclass(frozen=True)
@@ -65,6 +72,7 @@ class GPDMObjective:
         dynamics_kernel: DynamicsKernel,
         dynamics_weight: float,
         kappa: float,
+        dynamics_order: int = 1,
     ):
         self.poses = np.asfortranarray(poses)
         self.n_frames, self.n_joints = poses.shape
@@ -73,8 +81,10 @@ class GPDMObjective:
         self.dynamics_kernel = dynamics_kernel
         self.dynamics_weight = float(dynamics_weight)
         self.kappa = float(kappa)
-        self.first_index = np.cumsum([0, *list(sequence_lengths)[:-1]])
-        self.in_index, self.out_index = dynamics_pairs(sequence_lengths)
+        self.dynamics_order = int(dynamics_order)
+        self.first_index = first_frames(sequence_lengths, self.dynamics_order)
+        # in_index (P, order): the lags of each output frame, newest first
+        self.in_index, self.out_index = dynamics_pairs(sequence_lengths, self.dynamics_order)
         self.weights = np.ones(self.n_joints)
         self.evaluations = 0
 
@@ -138,13 +148,15 @@ class GPDMObjective:
         value_y, G_y, _ = self._gp_term(rec_terms, self.poses * self.weights, 1.0)
         dtheta_y, dlatent = rec.backprop(rec_terms, G_y, latent)
 
-        latent_in = latent[self.in_index]
+        latent_in = lagged_inputs(latent, self.in_index)
         latent_out = latent[self.out_index]
         dyn_terms = dyn.gram(latent_in)
         value_x, G_x, alpha_x = self._gp_term(dyn_terms, latent_out, self.dynamics_weight)
         dtheta_x, dlatent_in = dyn.backprop(dyn_terms, G_x, latent_in)
-        # in_index and out_index each hold distinct rows, so fancy += is exact.
-        dlatent[self.in_index] += dlatent_in
+        # Each lag's column and out_index hold distinct rows, so fancy += is exact.
+        d = self.latent_dim
+        for lag in range(self.dynamics_order):
+            dlatent[self.in_index[:, lag]] += dlatent_in[:, lag * d : (lag + 1) * d]
         dlatent[self.out_index] += self.dynamics_weight * alpha_x
 
         first = latent[self.first_index]
@@ -191,6 +203,10 @@ class GPDM(ParamsMixin):
     kappa : scale of the half-normal prior on each w_m.
     noise_floor : lower bound of both noise variances (of the default kernels) and of
         every predictive variance.
+    dynamics_order : 1, the paper's first-order dynamics x_t = f(x_{t-1}), or 2,
+        x_t = f(x_{t-1}, x_{t-2}) (Wang, Fleet & Hertzmann 2008; METHOD.md §5): the
+        dynamics GP's input carries the latent velocity, so phases that pass one
+        pose in opposite directions stay apart.
     seed : seeds the reduction where it is random (auto-encoder); the rest is deterministic.
     callback : called with a :class:`FitProgress` after each outer iteration.
     reconstruction_kernel, dynamics_kernel : the kernels' starting hyper-parameters, as
@@ -232,6 +248,7 @@ class GPDM(ParamsMixin):
         callback: Callable[[FitProgress], None] | None = None,
         reconstruction_kernel: ReconstructionKernel | None = None,
         dynamics_kernel: DynamicsKernel | None = None,
+        dynamics_order: int = 1,
     ):
         self.n_components = n_components
         self.reduction = reduction
@@ -246,6 +263,7 @@ class GPDM(ParamsMixin):
         self.callback = callback
         self.reconstruction_kernel = reconstruction_kernel
         self.dynamics_kernel = dynamics_kernel
+        self.dynamics_order = dynamics_order
 
     # -- fitted state ---------------------------------------------------------------------
     # Views of posterior_, so the fitted state has one home (AttributeError before fit).
@@ -313,6 +331,10 @@ class GPDM(ParamsMixin):
             raise ValueError(f"kappa must be positive and finite, got {self.kappa!r}")
         if not (np.isfinite(self.noise_floor) and self.noise_floor > 0):
             raise ValueError(f"noise_floor must be positive and finite, got {self.noise_floor!r}")
+        if self.dynamics_order not in DYNAMICS_ORDERS or isinstance(self.dynamics_order, bool):
+            raise ValueError(
+                f"dynamics_order must be one of {DYNAMICS_ORDERS}, got {self.dynamics_order!r}"
+            )
         for name, kind in (
             ("reconstruction_kernel", ReconstructionKernel),
             ("dynamics_kernel", DynamicsKernel),
@@ -375,7 +397,7 @@ class GPDM(ParamsMixin):
                 least 3 frames with the same joints.
         """
         self._check_params()
-        sequences = as_sequences(poses, "poses", min_frames=3)
+        sequences = as_sequences(poses, "poses", min_frames=2 + int(self.dynamics_order))
         stacked = np.vstack(sequences)
         n_frames, n_joints = stacked.shape
         if joint_names is not None and len(joint_names) != n_joints:
@@ -405,6 +427,7 @@ class GPDM(ParamsMixin):
             *self._initial_kernels(),
             dynamics_weight,
             self.kappa,
+            self.dynamics_order,
         )
         vector = objective.pack(latent)
         history: list[float] = []
@@ -446,6 +469,7 @@ class GPDM(ParamsMixin):
             reconstruction_kernel=objective.reconstruction_kernel,
             dynamics_kernel=objective.dynamics_kernel,
             noise_floor=self.noise_floor,
+            dynamics_order=self.dynamics_order,
         )
         record = FitRecord(
             objective_history=np.array(history),
@@ -468,6 +492,7 @@ class GPDM(ParamsMixin):
             copy.deepcopy(posterior.dynamics_kernel),
             self.dynamics_weight_,
             self.kappa,
+            posterior.dynamics_order,
         )
         obj.weights = np.array(posterior.weights)
         return obj(obj.pack(posterior.latent))[0]
@@ -477,14 +502,13 @@ class GPDM(ParamsMixin):
         if not hasattr(self, "posterior_"):
             raise NotFittedError("this GPDM is not fitted yet: call fit() first")
 
-    def _as_latent(self, latent: np.ndarray) -> tuple[np.ndarray, bool]:
+    def _as_latent(self, latent: np.ndarray, width: int | None = None) -> tuple[np.ndarray, bool]:
         arr = np.asarray(latent, dtype=float)
         single = arr.ndim == 1
         arr = np.atleast_2d(arr)
-        if arr.shape[1] != self.n_components:
-            raise ValueError(
-                f"latent points must have {self.n_components} coordinates, got {arr.shape[1]}"
-            )
+        width = self.n_components if width is None else width
+        if arr.ndim != 2 or arr.shape[1] != width:
+            raise ValueError(f"latent points must have {width} coordinates, got {arr.shape[-1]}")
         if not np.all(np.isfinite(arr)):
             raise ValueError("latent points contain NaN or inf")
         return arr, single
@@ -499,9 +523,14 @@ class GPDM(ParamsMixin):
         return arr
 
     def predict_next_latent(self, latent: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Mean mu_X(x) and (isotropic) variance sigma_X^2(x) of the next latent point."""
+        """Mean mu_X(x) and (isotropic) variance sigma_X^2(x) of the next latent point.
+
+        ``latent``: a latent point (or rows of them) for the first-order model; for
+        ``dynamics_order`` 2 a dynamics state ``[x_t, x_{t-1}]`` (2 d coordinates),
+        as :meth:`GPDMPosterior.dynamics_state` builds it.
+        """
         self._check_fitted()
-        x, single = self._as_latent(latent)
+        x, single = self._as_latent(latent, width=self.posterior_.state_dim)
         mean, var = self.posterior_.predict_next_latent(x)
         return (mean[0], var[0]) if single else (mean, var)
 
@@ -529,18 +558,27 @@ class GPDM(ParamsMixin):
 
     def rollout(self, start_latent: np.ndarray, n_steps: int) -> np.ndarray:
         """Mean trajectory: ``n_steps + 1`` latent points starting at ``start_latent``
-        (:meth:`nao_gpdm.online.LatentFilter.generate`, the predictor's generate mode)."""
+        (:meth:`nao_gpdm.online.LatentFilter.generate`, the predictor's generate mode).
+
+        ``start_latent``: one latent point, or for ``dynamics_order`` 2 the last two
+        (oldest first); one point for a second-order model starts at rest.
+        """
         self._check_fitted()
         x, _ = self._as_latent(start_latent)
-        if x.shape[0] != 1:
-            raise ValueError("rollout starts from one latent point")
-        return self.latent_filter(horizon=1).generate(x[0], n_steps)[0]
+        if x.shape[0] > self.posterior_.dynamics_order:
+            raise ValueError(
+                f"rollout starts from at most {self.posterior_.dynamics_order} latent point(s)"
+            )
+        return self.latent_filter(horizon=1).generate(x, n_steps)[0]
 
     def infer_latent(
         self, pose: np.ndarray, previous_latent: np.ndarray | None = None
     ) -> np.ndarray:
         """Latent point of an observed pose (METHOD.md §3), by scipy's L-BFGS-B: the
         reference the online filter's Newton solver is tested against.
+
+        ``previous_latent``: the last latent point, or for ``dynamics_order`` 2 the
+        last two (oldest first).
 
         Without ``previous_latent``: the reconstruction likelihood alone, searched
         from the training latent whose pose is nearest. With it, a Gaussian prior
@@ -561,7 +599,7 @@ class GPDM(ParamsMixin):
         prior = None
         if previous_latent is not None:
             prev, _ = self._as_latent(previous_latent)
-            prior = self.posterior_.dynamics_prior(prev[0])
+            prior = self.posterior_.dynamics_prior(self.posterior_.dynamics_state(prev))
         return self.posterior_.reference_infer(self.posterior_.target(pose), prior)
 
     def transform(self, poses: np.ndarray) -> np.ndarray:

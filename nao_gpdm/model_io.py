@@ -54,6 +54,7 @@ def _model_params(model: GPDM) -> dict[str, Any]:
         "kappa": float(model.kappa),
         "noise_floor": float(model.noise_floor),
         "seed": int(model.seed),
+        "dynamics_order": int(model.dynamics_order),
         "reconstruction_kernel": None
         if model.reconstruction_kernel is None
         else model.reconstruction_kernel.as_dict(),
@@ -217,6 +218,8 @@ def _build(header: dict[str, Any], arrays: dict[str, np.ndarray]) -> GPDM:
         ),
         dynamics_kernel=DynamicsKernel(**header["dynamics_kernel"], noise_floor=floor),
         noise_floor=floor,
+        # files written before second-order dynamics existed are first-order
+        dynamics_order=int(params.get("dynamics_order", 1)),
     )
     if posterior.n_components != params["n_components"]:
         raise ValueError("latent, poses and sequence lengths disagree in size")

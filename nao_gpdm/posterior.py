@@ -25,7 +25,15 @@ from scipy.optimize import minimize
 
 from nao_gpdm.latent_kernels import DynamicsKernel, ReconstructionKernel
 
-__all__ = ["GPDMPosterior", "InferenceTarget", "LatentPrior", "cholesky", "dynamics_pairs"]
+__all__ = [
+    "GPDMPosterior",
+    "InferenceTarget",
+    "LatentPrior",
+    "cholesky",
+    "lagged_inputs",
+    "dynamics_pairs",
+    "first_frames",
+]
 
 #: ``(mean, variance)`` of the isotropic Gaussian prior on a latent point.
 LatentPrior = tuple[np.ndarray, float]
@@ -51,14 +59,32 @@ def _symmetric_inverse(K: np.ndarray) -> np.ndarray:
     return K_inv + np.tril(K_inv, -1).T
 
 
-def dynamics_pairs(sequence_lengths: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
-    """Row indices ``(inputs, outputs)`` of the dynamics pairs (t, t+1) inside each
-    sequence of the stacked latent; no pair crosses a sequence boundary (METHOD.md §3)."""
+def dynamics_pairs(
+    sequence_lengths: Sequence[int], order: int = 1
+) -> tuple[np.ndarray, np.ndarray]:
+    """Row indices of the dynamics pairs inside each sequence of the stacked latent:
+    ``inputs`` (P, order), column j the frame j + 1 steps back, and ``outputs`` (P,),
+    so that x[outputs[i]] follows x[inputs[i, 0]], x[inputs[i, 1]], ... No pair
+    crosses a sequence boundary (METHOD.md §3; order 2 is §5's second-order model).
+    """
     starts = np.cumsum([0, *list(sequence_lengths)[:-1]])
-    inputs = np.concatenate(
-        [np.arange(s, s + n - 1) for s, n in zip(starts, sequence_lengths)]
+    outputs = np.concatenate(
+        [np.arange(s + order, s + n) for s, n in zip(starts, sequence_lengths)]
     ).astype(np.intp)
-    return inputs, inputs + 1
+    inputs = outputs[:, None] - np.arange(1, order + 1)[None, :]
+    return inputs, outputs
+
+
+def first_frames(sequence_lengths: Sequence[int], order: int = 1) -> np.ndarray:
+    """The frames without a predecessor in the dynamics (the first ``order`` of each
+    sequence), which get the isotropic prior N(0, I) instead."""
+    starts = np.cumsum([0, *list(sequence_lengths)[:-1]])
+    return (starts[:, None] + np.arange(order)[None, :]).ravel().astype(np.intp)
+
+
+def lagged_inputs(latent: np.ndarray, inputs: np.ndarray) -> np.ndarray:
+    """The dynamics GP's input rows ``[x_{t-1}, x_{t-2}, ...]`` (P, order * d)."""
+    return latent[inputs].reshape(len(inputs), -1)
 
 
 def _frozen(array: np.ndarray, dtype: type = float) -> np.ndarray:
@@ -110,11 +136,13 @@ class GPDMPosterior:
     sequence_lengths : (S,) frames of each training sequence.
     reconstruction_kernel, dynamics_kernel : copies of the fitted kernels.
     noise_floor : lower bound of every predictive variance.
-    dynamics_inputs, dynamics_outputs : (N - S, d) the pairs (x_t, x_{t+1}).
+    dynamics_order : 1 (x_t from x_{t-1}, METHOD.md §3) or 2 (from x_{t-1}, x_{t-2}).
+    dynamics_inputs : (P, order * d) the dynamics GP's inputs, newest lag first.
+    dynamics_outputs : (P, d) the latent point each input row is followed by.
     reconstruction_inverse : (N, N) K_Y^-1.
     reconstruction_alpha : (N, M) K_Y^-1 Y.
-    dynamics_inverse : (N - S, N - S) K_X^-1.
-    dynamics_alpha : (N - S, d) K_X^-1 X_out.
+    dynamics_inverse : (P, P) K_X^-1.
+    dynamics_alpha : (P, d) K_X^-1 X_out.
     step_variance : mean squared latent step per dimension (the online filter's
         prior adds it; see :meth:`nao_gpdm.gpdm.GPDM.infer_latent`).
     """
@@ -127,6 +155,7 @@ class GPDMPosterior:
     reconstruction_kernel: ReconstructionKernel
     dynamics_kernel: DynamicsKernel
     noise_floor: float
+    dynamics_order: int
     dynamics_inputs: np.ndarray
     dynamics_outputs: np.ndarray
     reconstruction_inverse: np.ndarray
@@ -146,6 +175,7 @@ class GPDMPosterior:
         reconstruction_kernel: ReconstructionKernel,
         dynamics_kernel: DynamicsKernel,
         noise_floor: float,
+        dynamics_order: int = 1,
     ) -> GPDMPosterior:
         """Factor the kernel matrices of a fitted state once; every prediction reuses them.
 
@@ -166,11 +196,16 @@ class GPDMPosterior:
             if not np.all(np.isfinite(array)):
                 raise ValueError(f"{name} contains NaN or inf")
         rec, dyn = copy.deepcopy(reconstruction_kernel), copy.deepcopy(dynamics_kernel)
-        in_index, out_index = dynamics_pairs(lengths)
-        dynamics_inputs, dynamics_outputs = latent[in_index], latent[out_index]
+        if dynamics_order not in (1, 2) or np.any(lengths <= dynamics_order):
+            raise ValueError(
+                f"dynamics order {dynamics_order} needs sequences longer than that, "
+                f"got lengths {lengths.tolist()}"
+            )
+        in_index, out_index = dynamics_pairs(lengths, dynamics_order)
+        inputs, dynamics_outputs = lagged_inputs(latent, in_index), latent[out_index]
         rec_inv = _symmetric_inverse(rec.gram(latent).K)
-        dyn_inv = _symmetric_inverse(dyn.gram(dynamics_inputs).K)
-        steps = dynamics_outputs - dynamics_inputs
+        dyn_inv = _symmetric_inverse(dyn.gram(inputs).K)
+        steps = dynamics_outputs - latent[in_index[:, 0]]
         return cls(
             latent=latent,
             centred_poses=centred_poses,
@@ -180,7 +215,8 @@ class GPDMPosterior:
             reconstruction_kernel=rec,
             dynamics_kernel=dyn,
             noise_floor=float(noise_floor),
-            dynamics_inputs=_frozen(dynamics_inputs),
+            dynamics_order=int(dynamics_order),
+            dynamics_inputs=_frozen(inputs),
             dynamics_outputs=_frozen(dynamics_outputs),
             reconstruction_inverse=_frozen(rec_inv),
             reconstruction_alpha=_frozen(rec_inv @ centred_poses),
@@ -203,8 +239,24 @@ class GPDMPosterior:
         return int(self.latent.shape[1])
 
     # -- predictive equations (METHOD.md §3) --------------------------------------------------
+    @property
+    def state_dim(self) -> int:
+        """Length of a dynamics state ``[x_t, x_{t-1}, ...]`` (order * d)."""
+        return self.dynamics_order * self.n_components
+
+    def dynamics_state(self, recent: np.ndarray) -> np.ndarray:
+        """The dynamics input ``[x_t, x_{t-1}, ...]`` from the last latent points
+        ``recent`` (oldest first, as in time); with fewer points than the order the
+        oldest is repeated (the motion taken as at rest)."""
+        recent = np.atleast_2d(np.asarray(recent, dtype=float))
+        order = self.dynamics_order
+        rows = [recent[max(len(recent) - 1 - j, 0)] for j in range(order)]
+        return np.concatenate(rows)
+
     def predict_next_latent(self, latent: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Mean mu_X(x) and isotropic variance sigma_X^2(x) of the next latent, for rows ``x``."""
+        """Mean mu_X(x) and isotropic variance sigma_X^2(x) of the next latent, for rows
+        ``x`` of dynamics states (:meth:`dynamics_state`; the latent point itself for
+        the first-order model)."""
         dyn = self.dynamics_kernel
         k = dyn.cross(self.dynamics_inputs, latent)
         mean = k.T @ self.dynamics_alpha
@@ -220,11 +272,11 @@ class GPDMPosterior:
         var = np.maximum(var, self.noise_floor)[:, None] / self.weights**2
         return pose, var
 
-    def dynamics_prior(self, previous_latent: np.ndarray) -> LatentPrior:
-        """The inference prior given the previous latent: ``N(mu_X(x), sigma_X^2(x) +
-        step_variance)`` (see :meth:`nao_gpdm.gpdm.GPDM.infer_latent` for why the
-        step variance is added)."""
-        mean, var = self.predict_next_latent(np.atleast_2d(previous_latent))
+    def dynamics_prior(self, previous_state: np.ndarray) -> LatentPrior:
+        """The inference prior given the previous dynamics state: ``N(mu_X(x),
+        sigma_X^2(x) + step_variance)`` (see :meth:`nao_gpdm.gpdm.GPDM.infer_latent`
+        for why the step variance is added)."""
+        mean, var = self.predict_next_latent(np.atleast_2d(previous_state))
         return mean[0], float(var[0]) + self.step_variance
 
     # -- inference of the latent of an observed pose ------------------------------------------

@@ -11,6 +11,9 @@ import pytest
 REPO_ROOT = Path(__file__).resolve().parents[1]
 SHARED_DIR = REPO_ROOT.parent / "shared"
 
+# Under CI a test skipped for a missing module (rclpy, mcap, ...) fails the run.
+pytest_plugins = ["strict_imports"]
+
 
 @pytest.fixture(scope="session")
 def shared_data() -> Path:

@@ -18,7 +18,7 @@ def _toy_poses(n: int = 40, m: int = 6, seed: int = 1) -> np.ndarray:
     return base[:, :m] + 0.05 * rng.normal(size=(n, m))
 
 
-def _objective(lengths, weight, seed=2):
+def _objective(lengths, weight, seed=2, order=1):
     rng = np.random.default_rng(seed)
     poses = _toy_poses(sum(lengths))
     poses = poses - poses.mean(axis=0)
@@ -30,6 +30,7 @@ def _objective(lengths, weight, seed=2):
         DynamicsKernel(alpha1=0.8, alpha2=1.5, alpha3=0.3, alpha4=0.1),
         weight,
         kappa=3.0,
+        dynamics_order=order,
     )
     obj.weights = rng.uniform(0.5, 2.0, size=poses.shape[1])
     latent = rng.normal(size=(poses.shape[0], 3))
@@ -245,3 +246,110 @@ def test_bad_input_and_parameters_give_clear_errors(fitted):
         model.latent_to_pose(np.zeros(2))
     with pytest.raises(ValueError, match="k must be"):
         model.predict_ahead(poses, 0)
+
+
+@pytest.mark.parametrize("balanced", [True, False])
+def test_balanced_weight_is_joints_over_latent_dimensions(balanced):
+    """B-GPDM (eq. 18) weights the dynamics term by lambda = M/d, M the joints fitted."""
+    poses = _toy_poses(40)[:, :5]
+    model = GPDM(n_components=2, reduction="pca", balanced=balanced, n_outer=1, n_inner=2)
+    model.fit(poses)
+    expected = 5 / 2 if balanced else 1.0
+    assert model.dynamics_weight_ == expected
+    # ... and it is the weight the objective uses: L changes by (lambda - 1) times the
+    # dynamics term when the same state is scored as the other model.
+    other = GPDMObjective(
+        model.centred_poses_,
+        model.sequence_lengths_,
+        2,
+        model.reconstruction_kernel_,
+        model.dynamics_kernel_,
+        1.0 if balanced else 5 / 2,
+        model.kappa,
+    )
+    other.weights = np.array(model.weights_)
+    assert other(other.pack(model.latent_))[0] != pytest.approx(model.objective())
+
+
+# --- second-order dynamics (METHOD.md §5) -----------------------------------------------------
+
+
+def _direct_second_order(obj: GPDMObjective, latent: np.ndarray, lengths) -> float:
+    """L with x_t = f(x_{t-1}, x_{t-2}): the dynamics GP's inputs are [x_{t-1}, x_{t-2}]
+    for t >= 3 of each sequence, and the first two frames of each get N(0, I)."""
+    rec, dyn = obj.reconstruction_kernel.as_dict(), obj.dynamics_kernel.as_dict()
+    sq = lambda a, b: ((a[:, None, :] - b[None, :, :]) ** 2).sum(-1)  # noqa: E731
+    n, m = obj.poses.shape
+    d = latent.shape[1]
+    K_y = np.exp(-sq(latent, latent) / (2 * rec["beta2"] ** 2)) + rec["beta3"] * np.eye(n)
+    yw = obj.poses * obj.weights
+    x_in, x_out, first = [], [], []
+    start = 0
+    for length in lengths:
+        seq = latent[start : start + length]
+        first += [seq[0], seq[1]]
+        for t in range(2, length):
+            x_in.append(np.concatenate([seq[t - 1], seq[t - 2]]))
+            x_out.append(seq[t])
+        start += length
+    x_in, x_out, first = np.array(x_in), np.array(x_out), np.array(first)
+    K_x = (
+        dyn["alpha1"] * np.exp(-sq(x_in, x_in) / (2 * dyn["alpha2"] ** 2))
+        + dyn["alpha3"] * x_in @ x_in.T
+        + dyn["alpha4"] * np.eye(len(x_in))
+    )
+    w = obj.weights
+    value = m / 2 * np.linalg.slogdet(K_y)[1] + 0.5 * np.trace(np.linalg.solve(K_y, yw @ yw.T))
+    value -= n * np.sum(np.log(w))
+    value += obj.dynamics_weight * (
+        d / 2 * np.linalg.slogdet(K_x)[1] + 0.5 * np.trace(np.linalg.solve(K_x, x_out @ x_out.T))
+    )
+    value += 0.5 * np.sum(first**2)
+    value += np.log(1 / rec["beta2"] ** 2) + np.log(1 / rec["beta3"])
+    value += np.log(1 / dyn["alpha2"] ** 2) + np.log(dyn["alpha1"]) + np.log(dyn["alpha3"])
+    value += np.log(1 / dyn["alpha4"]) + np.sum(w**2) / (2 * obj.kappa**2)
+    return float(value)
+
+
+@pytest.mark.parametrize(("lengths", "weight"), [([30], 1.0), ([12, 10, 15], 2.0)])
+def test_second_order_objective_and_gradient(lengths, weight):
+    obj, latent = _objective(lengths, weight, order=2)
+    vector = obj.pack(latent)
+    value, grad = obj(vector)
+    assert value == pytest.approx(_direct_second_order(obj, latent, lengths), rel=1e-10)
+    h = 1e-5
+    numeric = np.array(
+        [(obj(vector + e)[0] - obj(vector - e)[0]) / (2 * h) for e in np.eye(len(vector)) * h]
+    )
+    rel = np.abs(grad - numeric) / np.maximum(np.abs(numeric), np.max(np.abs(numeric)) * 1e-3)
+    assert np.max(rel) < 1e-5
+
+
+def test_second_order_model_predicts_from_two_latents():
+    poses = _toy_poses(60)
+    model = GPDM(reduction="pca", n_outer=3, n_inner=5, dynamics_order=2).fit(poses)
+    posterior = model.posterior_
+    assert posterior.dynamics_inputs.shape == (58, 6)
+    np.testing.assert_array_equal(
+        posterior.dynamics_inputs[0], np.concatenate([model.latent_[1], model.latent_[0]])
+    )
+    # The rollout from two points is the dynamics mean of the sliding state [x_t, x_{t-1}].
+    start = model.latent_[10:12]
+    path = model.rollout(start, 5)
+    previous = start[0]
+    for t in range(5):
+        state = np.concatenate([path[t], previous])
+        np.testing.assert_allclose(path[t + 1], model.predict_next_latent(state)[0], atol=1e-9)
+        previous = path[t]
+    # The online filter's Newton solver against the scipy reference, order 2.
+    from nao_gpdm.evaluation import causal_predictions
+
+    fast, ahead_fast = causal_predictions(model, poses[20:], 5, "newton")
+    slow, ahead_slow = causal_predictions(model, poses[20:], 5, "scipy")
+    # measured: 1.3e-6 at most, L-BFGS-B's own tolerance on this small model
+    np.testing.assert_allclose(fast, slow, atol=5e-6)
+    np.testing.assert_allclose(ahead_fast, ahead_slow, atol=5e-6)
+    with pytest.raises(ValueError, match="dynamics_order"):
+        GPDM(dynamics_order=3).fit(poses)
+    with pytest.raises(ValueError, match="coordinates"):
+        model.predict_next_latent(np.zeros(3))

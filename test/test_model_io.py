@@ -120,3 +120,33 @@ def test_unfitted_model_cannot_be_saved(tmp_path):
     with pytest.raises(NotFittedError):
         save_model(GPDM(), tmp_path / "m.npz")
     assert not (tmp_path / "m.npz").exists()
+
+
+def test_a_second_order_model_round_trips(tmp_path, tiny_walk):
+    from nao_gpdm.gpdm import GPDM
+
+    model = GPDM(reduction="pca", n_outer=2, n_inner=3, dynamics_order=2).fit(tiny_walk[:80])
+    loaded = load_model(save_model(model, tmp_path / "order2.npz"))
+    assert loaded.dynamics_order == 2 and loaded.posterior_.dynamics_order == 2
+    start = model.latent_[10:12]
+    np.testing.assert_array_equal(loaded.rollout(start, 10), model.rollout(start, 10))
+    np.testing.assert_array_equal(
+        loaded.predict_ahead(tiny_walk[100:140], 3), model.predict_ahead(tiny_walk[100:140], 3)
+    )
+
+
+def test_a_file_of_the_previous_layout_loads(tmp_path, tiny_model_path):
+    """Files written before second-order dynamics and kernel parameters existed have no
+    ``dynamics_order``, ``reconstruction_kernel`` or ``dynamics_kernel`` parameters."""
+    with np.load(tiny_model_path, allow_pickle=False) as archive:
+        members = {name: archive[name] for name in archive.files}
+    header = json.loads(members["header"].tobytes().decode("utf-8"))
+    for key in ("dynamics_order", "reconstruction_kernel", "dynamics_kernel"):
+        del header["params"][key]
+    members["header"] = np.frombuffer(json.dumps(header).encode("utf-8"), dtype=np.uint8)
+    old = tmp_path / "old.npz"
+    np.savez(old, **members)
+    loaded, current = load_model(old), load_model(tiny_model_path)
+    assert loaded.dynamics_order == 1
+    poses = current.reconstruct()[:30]
+    np.testing.assert_array_equal(loaded.predict_ahead(poses, 2), current.predict_ahead(poses, 2))

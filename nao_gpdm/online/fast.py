@@ -192,7 +192,11 @@ class FastPosterior:
         self._dyn_map = np.ascontiguousarray(
             np.hstack([dyn_alpha.T, dyn.linear * (dyn_alpha.T @ X_in)])
         )
-        self._eb = np.empty(self.n_in + d)
+        self.order = posterior.dynamics_order
+        self.state_dim = posterior.state_dim
+        self._eb = np.empty(self.n_in + self.state_dim)
+        self._xb_dyn = np.ones(self.state_dim + 2)
+        self._dyn_state = np.empty(self.state_dim)
         # sigma_X^2 = k(x, x) - k^T K_X^-1 k from the eigen-directions of K_X with
         # spectrum above its noise (k is smooth, so it has ~nothing in the others);
         # what it has there is measured per call and bounds the error.
@@ -227,15 +231,15 @@ class FastPosterior:
             out *= -0.5 * inv_l2
             out += log_var
         else:
-            xb = self._xb
-            xb[: self.dim] = x
+            xb = self._xb if aug is self._rec_aug else self._xb_dyn
+            xb[: len(x)] = x
             xb[-1] = log_var - a
             np.dot(aug, xb, out=out)
         return np.exp(out, out=out)
 
     # -- dynamics -----------------------------------------------------------------------
     def dynamics_mean(self, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """mu_X(x) of METHOD.md §3."""
+        """mu_X(x) of METHOD.md §3, ``x`` a dynamics state ``[x_t, x_{t-1}, ...]``."""
         eb = self._eb
         self._kernel(
             self._dyn_aug, self.X_in, self.dyn_inv_l2, self._dyn_log_var, x, eb[: self.n_in]
@@ -259,10 +263,23 @@ class FastPosterior:
             var -= _dot(z, self._dyn_inv_e * z)
         return mean, max(var, self.noise_floor)
 
-    def rollout(self, path: np.ndarray) -> None:
-        """Fill ``path[1:]`` with the dynamics mean from ``path[0]``."""
+    def rollout(self, path: np.ndarray, previous: np.ndarray | None = None) -> None:
+        """Fill ``path[1:]`` with the dynamics mean from ``path[0]``.
+
+        ``previous``: for a second-order model, the latent point before ``path[0]``
+        (None: at rest, ``path[0]`` itself).
+        """
+        if self.order == 1:
+            for i in range(len(path) - 1):
+                self.dynamics_mean(path[i], out=path[i + 1])
+            return
+        d, state = self.dim, self._dyn_state
+        state[d:] = path[0] if previous is None else previous
         for i in range(len(path) - 1):
-            self.dynamics_mean(path[i], out=path[i + 1])
+            state[:d] = path[i]
+            if i > 0:
+                state[d:] = path[i - 1]
+            self.dynamics_mean(state, out=path[i + 1])
 
     # -- reconstruction -----------------------------------------------------------------
     def rec_kernel_rows(self, P: np.ndarray) -> np.ndarray:

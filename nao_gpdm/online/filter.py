@@ -133,6 +133,8 @@ class LatentFilter:
         self.prior = prior
         self._prior_widening = self.fast_.step_variance if prior == "widened" else 0.0
         self.latent_: np.ndarray | None = None
+        # the latent before latent_ (a second-order model's prior needs both)
+        self._previous: np.ndarray | None = None
         self.fallbacks_ = 0
         self.checks_ = 0
         self.n_steps_ = 0
@@ -144,6 +146,7 @@ class LatentFilter:
     def reset(self) -> None:
         """Forget the previous latent (the next pose is inferred without a prior)."""
         self.latent_ = None
+        self._previous = None
         self._prior_cache = None
         self._hessian = None
 
@@ -205,9 +208,27 @@ class LatentFilter:
         )
         prior = None
         if previous_latent is not None:
-            mean, var = self.fast_.dynamics(self._check_latent(previous_latent))
+            mean, var = self.fast_.dynamics(self._state(previous_latent))
             prior = (mean, var + self._prior_widening)
         return self._infer(pose, observed, prior)
+
+    def _state(self, recent: np.ndarray) -> np.ndarray:
+        """The dynamics state from the last latent point(s), oldest first (checked)."""
+        recent = np.atleast_2d(np.asarray(recent, dtype=float))
+        if recent.ndim != 2 or not 1 <= len(recent) <= self.posterior.dynamics_order:
+            raise ValueError(
+                f"give the last 1 to {self.posterior.dynamics_order} latent point(s), "
+                f"got shape {recent.shape}"
+            )
+        for row in recent:
+            self._check_latent(row)
+        return self.posterior.dynamics_state(recent)
+
+    def _recent(self) -> np.ndarray:
+        """latent_ and, if known, the latent before it (oldest first)."""
+        if self._previous is None or self.posterior.dynamics_order == 1:
+            return self.latent_[None]
+        return np.vstack([self._previous, self.latent_])
 
     def _infer(
         self, pose: np.ndarray, observed: np.ndarray, prior: LatentPrior | None
@@ -287,13 +308,15 @@ class LatentFilter:
             if cache is not None and cache[0] is self.latent_:
                 prior = (cache[1], cache[2])
             else:  # latent_ was set from outside
-                mean, var = fast.dynamics(self._check_latent(self.latent_))
+                self._previous = None
+                mean, var = fast.dynamics(self._state(self.latent_))
                 prior = (mean, var + self._prior_widening)
         latent = self._infer(pose, observed, prior)
         path = np.empty((n_ahead + 1, fast.dim))
         path[0] = latent
-        path[1], variance = fast.dynamics(latent)
-        fast.rollout(path[1:])
+        recent = latent[None] if self.latent_ is None else np.vstack([self.latent_, latent])
+        path[1], variance = fast.dynamics(self.posterior.dynamics_state(recent))
+        fast.rollout(path[1:], previous=latent)
         if not math.isfinite(float(path.sum())):  # not with finite inputs; never emit it
             raise np.linalg.LinAlgError("the dynamics produced a non-finite latent")
         k = fast.rec_kernel_rows(path)
@@ -305,6 +328,7 @@ class LatentFilter:
             base[~observed] = 0.0
         ahead = restored[1:]
         ahead += base
+        self._previous = self.latent_
         self.latent_ = latent
         self._prior_cache = (latent, path[1].copy(), variance + self._prior_widening)
         self.n_steps_ += 1
@@ -323,15 +347,19 @@ class LatentFilter:
         posterior = self.posterior
         prior = None
         if self.latent_ is not None:
-            mean, var = posterior.predict_next_latent(self._check_latent(self.latent_)[None])
+            state = self._state(self._recent())
+            mean, var = posterior.predict_next_latent(state[None])
             prior = (mean[0], float(var[0]) + self._prior_widening)
         latent = self._infer(pose, observed, prior)
-        self.latent_ = latent
+        before = latent if self.latent_ is None else self.latent_
+        self._previous, self.latent_ = self.latent_, latent
         path = np.empty((n_ahead + 1, latent.shape[0]))
         path[0] = latent
         variance = 0.0
         for i in range(n_ahead):
-            mean, var = posterior.predict_next_latent(path[i : i + 1])
+            recent = np.vstack([path[i - 1] if i > 0 else before, path[i]])
+            state = posterior.dynamics_state(recent)
+            mean, var = posterior.predict_next_latent(state[None])
             path[i + 1] = mean[0]
             if i == 0:
                 variance = float(var[0])
@@ -352,11 +380,17 @@ class LatentFilter:
     # -- generation ---------------------------------------------------------------------
     def generate(self, start_latent: np.ndarray, n_steps: int) -> tuple[np.ndarray, np.ndarray]:
         """The dynamics' mean rollout from ``start_latent`` (``n_steps + 1`` latents,
-        as :meth:`nao_gpdm.gpdm.GPDM.rollout`) and the restored poses (unclamped)."""
+        as :meth:`nao_gpdm.gpdm.GPDM.rollout`) and the restored poses (unclamped).
+
+        ``start_latent``: one latent point, or for a second-order model the last two
+        (oldest first; one point starts at rest).
+        """
         if not (isinstance(n_steps, int | np.integer) and n_steps >= 0):
             raise ValueError(f"n_steps must be a non-negative integer, got {n_steps!r}")
+        recent = np.atleast_2d(np.asarray(start_latent, dtype=float))
+        self._state(recent)  # checks
         fast = self.fast_
         path = np.empty((int(n_steps) + 1, fast.dim))
-        path[0] = self._check_latent(start_latent)
-        fast.rollout(path)
+        path[0] = recent[-1]
+        fast.rollout(path, previous=recent[-2] if len(recent) > 1 else None)
         return path, fast.poses_of(fast.rec_kernel_rows(path))
