@@ -36,7 +36,7 @@ from nao_gpdm.synth import synthesize  # noqa: E402
 def lapack_seconds_per_evaluation(model: GPDM, repeats: int = 30) -> float:
     matrices = [
         np.asfortranarray(model.reconstruction_kernel_.gram(model.latent_).K),
-        np.asfortranarray(model.dynamics_kernel_.gram(model.latent_[model._in_index]).K),
+        np.asfortranarray(model.dynamics_kernel_.gram(model.posterior_.dynamics_inputs).K),
     ]
     best = np.inf
     for _ in range(3):  # best of three blocks: the floor, not the noise of a shared machine

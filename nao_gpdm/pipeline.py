@@ -23,8 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from nao_gpdm.bag.msgdefs import deserialize_cdr
-from nao_gpdm.bag.reader import read_messages
+from nao_gpdm.bag.dataset import JOINT_STATE_TYPE, read_stamped
 from nao_gpdm.joints import JointMapper
 from nao_gpdm.launch import node_command, node_process, ros_args
 
@@ -32,8 +31,7 @@ INPUT_TOPIC = "/joint_states"
 COMMAND_TOPIC = "/predictor/next_joint_command"
 TRAJECTORY_TOPIC = "/predictor/trajectory"
 LATENT_TOPIC = "/predictor/latent_state"
-_JOINT_STATE = "sensor_msgs/msg/JointState"
-_TRAJECTORY = "trajectory_msgs/msg/JointTrajectory"
+TRAJECTORY_TYPE = "trajectory_msgs/msg/JointTrajectory"
 
 
 @dataclass
@@ -108,22 +106,6 @@ def replay_through_predictor(
     return run
 
 
-@dataclass(frozen=True)
-class _Stamped:
-    stamp_ns: int
-    log_time_ns: int
-    message: Any
-
-
-def _read(recording: Path, topic: str, msgtype: str) -> list[_Stamped]:
-    out = []
-    for item in read_messages(recording, [topic]):
-        message = deserialize_cdr(item.data, msgtype)
-        stamp = message.header.stamp
-        out.append(_Stamped(stamp.sec * 1_000_000_000 + stamp.nanosec, item.log_time_ns, message))
-    return out
-
-
 def _positions(names: Sequence[str], positions: Any, joint_names: Sequence[str]) -> np.ndarray:
     return JointMapper(tuple(names), joint_names)(np.asarray(positions, dtype=float))
 
@@ -158,7 +140,9 @@ class Recording:
     ) -> Recording:
         recording = Path(recording)
         step_ns = int(round(step_s * 1e9))
-        inputs = sorted(_read(recording, INPUT_TOPIC, _JOINT_STATE), key=lambda s: s.stamp_ns)
+        inputs = sorted(
+            read_stamped(recording, INPUT_TOPIC, JOINT_STATE_TYPE), key=lambda s: s.stamp_ns
+        )
         if not inputs:
             raise ValueError(f"{recording}: no {INPUT_TOPIC} messages recorded")
         index = {s.stamp_ns: i for i, s in enumerate(inputs)}
@@ -169,7 +153,7 @@ class Recording:
         next_pose = np.full((n, m), np.nan)
         horizon = np.full((n, k, m), np.nan)
         latency = np.full(n, np.nan)
-        commands = _read(recording, COMMAND_TOPIC, _JOINT_STATE)
+        commands = read_stamped(recording, COMMAND_TOPIC, JOINT_STATE_TYPE)
         unmatched = 0
         for command in commands:
             i = index.get(command.stamp_ns - step_ns)
@@ -178,7 +162,7 @@ class Recording:
                 continue
             latency[i] = (command.log_time_ns - inputs[i].stamp_ns) / 1e6
             next_pose[i] = _positions(command.message.name, command.message.position, joint_names)
-        trajectories = _read(recording, TRAJECTORY_TOPIC, _TRAJECTORY)
+        trajectories = read_stamped(recording, TRAJECTORY_TOPIC, TRAJECTORY_TYPE)
         for trajectory in trajectories:
             i = index.get(trajectory.stamp_ns)
             points = trajectory.message.points
@@ -265,5 +249,7 @@ def score_replay(
 
 def recorded_latents(recording: str | os.PathLike[str]) -> np.ndarray:
     """The online latent trajectory the predictor published (``LATENT_TOPIC``), N x d."""
-    latents = sorted(_read(Path(recording), LATENT_TOPIC, _JOINT_STATE), key=lambda s: s.stamp_ns)
+    latents = sorted(
+        read_stamped(recording, LATENT_TOPIC, JOINT_STATE_TYPE), key=lambda s: s.stamp_ns
+    )
     return np.array([list(s.message.position) for s in latents]).reshape(len(latents), -1)

@@ -15,16 +15,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from ros_helpers import next_domain_id  # noqa: E402
 
 from nao_gpdm.bag.dataset import load_joint_states  # noqa: E402
+from nao_gpdm.datasets import load_training_data  # noqa: E402
 from nao_gpdm.joints import BODY_JOINT_NAMES, limits_arrays  # noqa: E402
 from nao_gpdm.model_io import load_model, save_model  # noqa: E402
 from nao_gpdm.pipeline import Recording, replay_through_predictor, score_replay  # noqa: E402
 from nao_gpdm.shipped import shipped_bags  # noqa: E402
-from nao_gpdm.training import (  # noqa: E402
-    TrainingConfig,
-    load_training_data,
-    train,
-    training_metadata,
-)
+from nao_gpdm.training import TrainingConfig, train  # noqa: E402
+from nao_gpdm.training_report import training_metadata  # noqa: E402
 
 TRAIN_FRAMES = 500
 
@@ -106,10 +103,10 @@ def test_generated_motion_drives_the_simulated_nao(walk_model: Path, tmp_path: P
         assert sim.stop() == 0
         assert recorder.stop() == 0
 
-    from nao_gpdm.pipeline import _read  # the recording's messages with their stamps
+    from nao_gpdm.bag.dataset import read_stamped  # the recording's messages with their stamps
 
-    commands = _read(recording, COMMAND_TOPIC, "sensor_msgs/msg/JointState")
-    states = _read(recording, INPUT_TOPIC, "sensor_msgs/msg/JointState")
+    commands = read_stamped(recording, COMMAND_TOPIC, "sensor_msgs/msg/JointState")
+    states = read_stamped(recording, INPUT_TOPIC, "sensor_msgs/msg/JointState")
     assert len(commands) == steps
     names = list(model.joint_names_)
     t_cmd = np.array([c.stamp_ns for c in commands]) / 1e9

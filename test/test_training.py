@@ -1,4 +1,4 @@
-"""Training from bags (nao_gpdm.training, ``nao-gpdm train``, ``nao-gpdm fit``).
+"""Training from bags (nao_gpdm.training, .datasets, .training_report, ``nao-gpdm train``/``fit``).
 
 Bags are written from synthetic motions of 150 frames; models fit 100 of them
 with a few iterations, so the file runs in well under a minute. What the
@@ -20,29 +20,27 @@ import pytest
 pytest.importorskip("mcap")
 pytest.importorskip("rosbags")
 
-from nao_gpdm import cli, training  # noqa: E402
+from nao_gpdm import cli, datasets, training  # noqa: E402
 from nao_gpdm.bag.convert import joint_state_cdr, write_motion_bag  # noqa: E402
 from nao_gpdm.bag.msgdefs import message_definition  # noqa: E402
 from nao_gpdm.bag.writer import BagWriter  # noqa: E402
-from nao_gpdm.gpdm import GPDM  # noqa: E402
-from nao_gpdm.joints import DEFAULT_JOINT_NAMES  # noqa: E402
-from nao_gpdm.model_io import load_model  # noqa: E402
-from nao_gpdm.motion import Motion  # noqa: E402
-from nao_gpdm.synth import synthesize  # noqa: E402
-from nao_gpdm.training import (  # noqa: E402
+from nao_gpdm.datasets import (  # noqa: E402
     BagNotFoundError,
     JointNotInBagError,
     NaNRecordingError,
     NotABagError,
     TooFewFramesError,
     TopicNotFoundError,
-    TrainingConfig,
-    TrainingConfigError,
     TrainingInputError,
     load_training_data,
-    train,
-    write_training_report,
 )
+from nao_gpdm.gpdm import GPDM  # noqa: E402
+from nao_gpdm.joints import DEFAULT_JOINT_NAMES  # noqa: E402
+from nao_gpdm.model_io import load_model  # noqa: E402
+from nao_gpdm.motion import Motion  # noqa: E402
+from nao_gpdm.synth import synthesize  # noqa: E402
+from nao_gpdm.training import TrainingConfig, TrainingConfigError, train  # noqa: E402
+from nao_gpdm.training_report import write_training_report  # noqa: E402
 
 N_FRAMES, TRAIN_FRAMES = 150, 100
 FAST = {"n_frames": TRAIN_FRAMES, "n_outer": 2, "n_inner": 3}
@@ -190,7 +188,7 @@ def test_training_data_are_the_recorded_frames(bags):
 
 
 def test_a_directory_stands_for_the_bags_in_it(bags, tmp_path):
-    assert training.expand_inputs(bags["set"]) == [bags["set"] / "walk", bags["set"] / "wave"]
+    assert datasets.expand_inputs(bags["set"]) == [bags["set"] / "walk", bags["set"] / "wave"]
     data = load_training_data([bags["set"], bags["walk"]], TrainingConfig(**FAST))
     # The walk named twice is read once.
     assert [s.path for s in data.sources] == [str(bags["walk"]), str(bags["wave"])]
@@ -510,7 +508,7 @@ def test_cli_fit_still_works_through_the_core(bags, tmp_path, capsys):
 
 
 def test_fit_keeps_a_motion_files_own_rate(tmp_path, capsys):
-    from nao_gpdm.motion_files import save_motion
+    from nao_gpdm.datasets import save_motion
 
     motion = synthesize("hand_wave", 80, rate_hz=50.0)
     path = save_motion(motion, tmp_path / "wave.npz")

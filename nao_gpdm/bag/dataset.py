@@ -18,6 +18,11 @@ messages dropped). Segments never span two bags.
 Each segment is a :class:`nao_gpdm.motion.Motion` whose ``times`` are seconds
 since ``BagDataset.origin_ns`` (the time of the first used message), on the grid
 ``t0 + k / rate_hz`` from the segment's first message to its last.
+
+:func:`read_stamped` is the raw side: every message of a topic decoded, with its
+header stamp and log time, for code that matches messages by stamp (the replay
+score of :mod:`nao_gpdm.pipeline`). Which segment of a bag is trained on is
+:mod:`nao_gpdm.datasets`' rule, not this module's.
 """
 
 from __future__ import annotations
@@ -28,6 +33,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import StrEnum
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -134,10 +140,38 @@ class _Run:
     values: list[np.ndarray] = field(default_factory=list)
 
 
+def _header_stamp_ns(message: Any) -> int:
+    stamp = message.header.stamp
+    return int(stamp.sec) * _NS + int(stamp.nanosec)
+
+
 def _stamp_ns(message: object, log_time_ns: int) -> int:
-    stamp = message.header.stamp  # type: ignore[attr-defined]
-    stamp_ns = int(stamp.sec) * _NS + int(stamp.nanosec)
+    stamp_ns = _header_stamp_ns(message)
     return stamp_ns if stamp_ns != 0 else log_time_ns
+
+
+@dataclass(frozen=True)
+class StampedMessage:
+    """A decoded message with its ``header.stamp`` (as recorded, 0 stays 0) and log time."""
+
+    stamp_ns: int
+    log_time_ns: int
+    message: Any
+
+
+def read_stamped(path: str | os.PathLike[str], topic: str, msgtype: str) -> list[StampedMessage]:
+    """Every message on ``topic`` of the bag, decoded as ``msgtype`` (which has a header), in
+    the bag's order.
+
+    Raises:
+        nao_gpdm.bag.reader.BagReadError: the bag cannot be read.
+        Exception: from the decoder, for a message that is not ``msgtype``.
+    """
+    out = []
+    for item in read_messages(Path(path), [topic]):
+        message = deserialize_cdr(item.data, msgtype)
+        out.append(StampedMessage(_header_stamp_ns(message), item.log_time_ns, message))
+    return out
 
 
 def _resample(run: _Run, origin_ns: int, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:

@@ -56,12 +56,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _train_one(bag: str, model_path: str, config_fields: dict[str, Any]) -> dict[str, Any]:
     """Train one model (in a worker process) and write it with its report."""
-    from nao_gpdm.training import (
-        TrainingConfig,
-        load_training_data,
-        train,
-        write_training_report,
-    )
+    from nao_gpdm.datasets import load_training_data
+    from nao_gpdm.training import TrainingConfig, train
+    from nao_gpdm.training_report import write_training_report
 
     config = TrainingConfig(**config_fields)
     data = load_training_data(bag, config)

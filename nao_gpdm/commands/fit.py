@@ -1,19 +1,17 @@
 """``nao-gpdm fit``: fit a kPCA-GPDM to a motion file or bag and print its metrics.
 
-The fitting itself is :mod:`nao_gpdm.training` (shared with ``nao-gpdm train``,
-the trainer node and the demo); this module holds the command-line options every
-fitting command shares and turns them into a :class:`~nao_gpdm.training.TrainingConfig`.
+The input is read by :func:`nao_gpdm.datasets.load_training_data`, as ``nao-gpdm
+train`` reads it (a bag's first gap-free segment, the same frames), and fitted by
+:mod:`nao_gpdm.training` (shared with ``train``, the trainer node and the demo);
+this module holds the command-line options every fitting command shares and turns
+them into a :class:`~nao_gpdm.training.TrainingConfig`.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import logging
-import math
 from pathlib import Path
-
-log = logging.getLogger(__name__)
 
 # TrainingConfig field -> the option that sets it, so an error names what to change.
 OPTION_FOR_FIELD = {
@@ -103,50 +101,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.set_defaults(func=run)
 
 
-def joint_names_option(spec: str) -> tuple[str, ...]:
-    """``--joints``: 'default' -> the 23, 'all' -> () (every joint of the input), else the list."""
-    from nao_gpdm.joints import DEFAULT_JOINT_NAMES
-
-    if spec == "default":
-        return DEFAULT_JOINT_NAMES
-    if spec == "all":
-        return ()
-    names = tuple(n.strip() for n in spec.split(",") if n.strip())
-    if not names:
-        raise ValueError(f"--joints: {spec!r} names no joint")
-    return names
-
-
-def select_joints(motion, spec: str) -> tuple[str, ...]:
-    """``--joints`` for one motion; 'default' keeps those of the 23 the motion has."""
-    from nao_gpdm.joints import DEFAULT_JOINT_NAMES
-
-    if spec == "all":
-        return motion.joint_names
-    if spec == "default":
-        present = set(motion.joint_names) | (
-            {"LHipYawPitch"} if "RHipYawPitch" in motion.joint_names else set()
-        )
-        names = tuple(n for n in DEFAULT_JOINT_NAMES if n in present)
-        if len(names) < len(DEFAULT_JOINT_NAMES):
-            log.info(
-                "using the %d of the 23 default joints present in %s", len(names), motion.source
-            )
-        return names
-    return joint_names_option(spec)
-
-
 def config_from_args(args: argparse.Namespace, joint_names: tuple[str, ...] | None = None):
     """The :class:`~nao_gpdm.training.TrainingConfig` of :func:`add_model_arguments`' options.
 
-    ``joint_names`` overrides ``--joints``. A bad value raises ValueError naming the option.
+    ``joint_names`` overrides ``--joints``.
+
+    Raises:
+        ParameterError: a bad value; ``field`` is the option to change (``--dims``, ...).
     """
+    from nao_gpdm.datasets import parse_joint_spec
+    from nao_gpdm.exceptions import ParameterError
     from nao_gpdm.training import TrainingConfig, TrainingConfigError, parse_reduction_params
 
     try:
         return TrainingConfig(
             topic=args.topic,
-            joint_names=joint_names if joint_names is not None else joint_names_option(args.joints),
+            joint_names=joint_names if joint_names is not None else parse_joint_spec(args.joints),
             rate_hz=args.rate,
             start_frame=args.start_frame,
             n_frames=args.train_frames,
@@ -160,44 +130,23 @@ def config_from_args(args: argparse.Namespace, joint_names: tuple[str, ...] | No
             seed=args.seed,
         )
     except TrainingConfigError as exc:
-        raise ValueError(f"{OPTION_FOR_FIELD.get(exc.field, exc.field)}: {exc.reason}") from None
-
-
-def _prepare(motion, args: argparse.Namespace, source: str):
-    from nao_gpdm.training import prepare_training_data
-
-    config = config_from_args(args, select_joints(motion, args.joints))
-    # Bags and .motion files were resampled to --rate; other files keep their own rate.
-    rate = motion.rate_hz
-    if math.isclose(rate, config.rate_hz, rel_tol=1e-9):
-        rate = config.rate_hz
-    return prepare_training_data([motion], config, sources=[source or motion.source], rate_hz=rate)
-
-
-def write_report(
-    directory: Path, name: str, model, train, report: dict, rate_hz: float
-) -> list[Path]:
-    """``<name>_metrics.json`` and the paper-style figures, if matplotlib is there."""
-    from nao_gpdm.training import write_report_files
-
-    return write_report_files(
-        directory, model, [train], report, rate_hz, prefix=f"{name}_", title=name
-    )
-
-
-def format_report(name: str, report: dict) -> str:
-    from nao_gpdm.training import format_report as _format
-
-    return _format(name, report)
+        raise ParameterError(OPTION_FOR_FIELD.get(exc.field, exc.field), exc.reason) from None
 
 
 def run(args: argparse.Namespace) -> int:
+    from nao_gpdm.datasets import load_training_data, recorded_joint_names, select_joints
     from nao_gpdm.model_io import save_model
-    from nao_gpdm.motion_files import load_motion
-    from nao_gpdm.training import evaluate_training, train, training_metadata
+    from nao_gpdm.training import train
+    from nao_gpdm.training_report import (
+        evaluate_training,
+        format_report,
+        training_metadata,
+        write_report_files,
+    )
 
-    motion = load_motion(args.input, topic=args.topic, rate_hz=args.rate)
-    data = _prepare(motion, args, str(args.input))
+    # 'default' here keeps the default joints the input has (train requires all 23).
+    joint_names = select_joints(recorded_joint_names(args.input, args.topic), args.joints)
+    data = load_training_data([args.input], config_from_args(args, joint_names))
     model = train(data)
     report = evaluate_training(model, data)
     name = args.input.stem or args.input.name
@@ -205,7 +154,10 @@ def run(args: argparse.Namespace) -> int:
         save_model(model, args.out, metadata=training_metadata(data, report))
         print(f"model written to {args.out}")
     if args.report:
-        for path in write_report(args.report, name, model, data.sequences[0], report, data.rate_hz):
+        written = write_report_files(
+            args.report, model, data.sequences, report, data.rate_hz, prefix=f"{name}_", title=name
+        )
+        for path in written:
             print(f"wrote {path}")
     print(json.dumps(report, indent=2) if args.json else format_report(name, report))
     return 0

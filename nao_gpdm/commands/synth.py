@@ -35,7 +35,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from nao_gpdm.motion_files import save_motion
+    from nao_gpdm.datasets import save_motion
     from nao_gpdm.synth import MOTIONS, synthesize
 
     unknown = [m for m in args.motions if m not in MOTIONS]

@@ -43,16 +43,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from nao_gpdm.commands.fit import config_from_args
-    from nao_gpdm.training import (
-        format_duration,
-        format_report,
-        load_training_data,
-        train,
-        write_training_report,
-    )
+    from nao_gpdm.datasets import load_training_data
+    from nao_gpdm.exceptions import ParameterError
+    from nao_gpdm.reporting import format_duration
+    from nao_gpdm.training import train
+    from nao_gpdm.training_report import format_report, write_training_report
 
     if args.output.suffix != ".npz":
-        raise ValueError(f"--output: the model file must end in .npz, got {args.output}")
+        raise ParameterError("--output", f"the model file must end in .npz, got {args.output}")
     config = config_from_args(args)
     start = time.perf_counter()
     data = load_training_data(args.inputs, config)
