@@ -5,15 +5,39 @@ the cores and both slow down; with one BLAS thread per worker, the fits run side
 by side at full speed. The thread counts are read by the BLAS libraries when a
 worker imports numpy, so they are set in the environment the workers start with
 (a ``spawn`` context: a fresh interpreter, no inherited BLAS state).
+
+:func:`run_tasks` runs one function over many tasks in such a pool (or in this
+process, for one worker) and reports each result as it finishes;
+:class:`Progress` is the usual report: one log line with a count and an ETA.
 """
 
 from __future__ import annotations
 
+import functools
+import logging
 import multiprocessing
 import os
-from collections.abc import Iterator
-from concurrent.futures import ProcessPoolExecutor
+import time
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from contextlib import contextmanager
+from typing import Generic, TypeVar
+
+# No numpy at import (nor anything that imports it): the command line and the nodes
+# import this module to set the BLAS thread variables before numpy reads them.
+
+log = logging.getLogger(__name__)
+
+__all__ = [
+    "THREAD_VARIABLES",
+    "Progress",
+    "blas_threads",
+    "default_workers",
+    "one_blas_thread",
+    "prefer_one_blas_thread",
+    "run_tasks",
+    "single_threaded_pool",
+]
 
 THREAD_VARIABLES = (
     "OPENBLAS_NUM_THREADS",
@@ -23,6 +47,9 @@ THREAD_VARIABLES = (
     "VECLIB_MAXIMUM_THREADS",
     "NUMEXPR_NUM_THREADS",
 )
+
+Task = TypeVar("Task")
+Result = TypeVar("Result")
 
 
 def prefer_one_blas_thread() -> None:
@@ -39,6 +66,11 @@ def prefer_one_blas_thread() -> None:
         os.environ.setdefault(name, "1")
 
 
+def default_workers() -> int:
+    """Workers when the caller names none: one per core."""
+    return os.cpu_count() or 1
+
+
 def blas_threads() -> int | None:
     """Threads of the BLAS numpy uses, as threadpoolctl reports them (None without it)."""
     try:
@@ -49,16 +81,29 @@ def blas_threads() -> int | None:
     return max(counts) if counts else None
 
 
+@functools.cache
+def _warn_without_threadpoolctl() -> None:
+    # Once per process: the block still runs, only (possibly) slower.
+    log.warning(
+        "threadpoolctl is not installed, so BLAS keeps its own thread count in this "
+        "process; on a busy machine that can make fits several times slower "
+        "(pip install threadpoolctl, or set OPENBLAS_NUM_THREADS=1 before starting)"
+    )
+
+
 @contextmanager
 def one_blas_thread() -> Iterator[None]:
     """One BLAS thread in this process for the block (threadpoolctl, when installed).
 
     Measured on a busy 2-core machine: 500 x 500 eigen-decompositions 40x and small
-    fits 6x slower with two BLAS threads than with one.
+    fits 6x slower with two BLAS threads than with one. threadpoolctl is not a
+    hard dependency: without it the block runs unchanged and a warning is logged
+    (once per process).
     """
     try:
         from threadpoolctl import threadpool_limits
     except ImportError:
+        _warn_without_threadpoolctl()
         yield
         return
     with threadpool_limits(limits=1, user_api="blas"):
@@ -67,7 +112,11 @@ def one_blas_thread() -> Iterator[None]:
 
 @contextmanager
 def single_threaded_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
-    """A ``ProcessPoolExecutor`` of ``workers`` spawned processes with one BLAS thread each."""
+    """A ``ProcessPoolExecutor`` of ``workers`` spawned processes with one BLAS thread each.
+
+    Raises:
+        ValueError: ``workers`` < 1.
+    """
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     saved = {name: os.environ.get(name) for name in THREAD_VARIABLES}
@@ -82,3 +131,104 @@ def single_threaded_pool(workers: int) -> Iterator[ProcessPoolExecutor]:
                 os.environ.pop(name, None)
             else:
                 os.environ[name] = value
+
+
+def run_tasks(
+    function: Callable[[Task], Result],
+    tasks: Sequence[Task],
+    jobs: int | None = None,
+    *,
+    on_result: Callable[[Result], None] | None = None,
+    on_worker_error: Callable[[Task, Exception], Result] | None = None,
+) -> list[Result]:
+    """``function(task)`` for every task, ``jobs`` at a time; the results in task order.
+
+    With one job (or one task) the tasks run in this process, one after the
+    other, under :func:`one_blas_thread`. Otherwise they run in a
+    :func:`single_threaded_pool` (``function`` and the tasks must pickle) and
+    finish in any order. ``on_result`` is called with each result as it comes.
+    In the pool, a task whose call raised or whose worker died gives
+    ``on_worker_error(task, exception)`` as its result; without that handler the
+    exception propagates. An exception that ends the wait (Ctrl-C's
+    ``KeyboardInterrupt`` included) drops the queued tasks and terminates the
+    running workers before it propagates.
+
+    Raises:
+        ValueError: ``jobs`` is not a positive integer.
+    """
+    if jobs is None:
+        jobs = default_workers()
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise ValueError(f"jobs must be a positive integer, got {jobs!r}")
+    report = on_result if on_result is not None else (lambda result: None)
+    workers = min(jobs, len(tasks))
+    if workers <= 1:
+        results = []
+        with one_blas_thread():
+            for task in tasks:
+                results.append(function(task))
+                report(results[-1])
+        return results
+    finished: dict[int, Result] = {}
+    with single_threaded_pool(workers) as pool:
+        pending: dict[Future, int] = {
+            pool.submit(function, task): index for index, task in enumerate(tasks)
+        }
+        try:
+            while pending:
+                done, _ = wait(pending, return_when=FIRST_COMPLETED)
+                for future in done:
+                    index = pending.pop(future)
+                    try:
+                        result = future.result()
+                    except Exception as exc:  # e.g. a worker killed
+                        if on_worker_error is None:
+                            raise
+                        result = on_worker_error(tasks[index], exc)
+                    finished[index] = result
+                    report(result)
+        except BaseException as exc:
+            if isinstance(exc, KeyboardInterrupt):
+                log.warning("interrupted: stopping %d worker(s)", workers)
+            # Stop the running tasks now rather than after they finish (the executor
+            # has no public way to end its processes).
+            pool.shutdown(wait=False, cancel_futures=True)
+            for process in list((getattr(pool, "_processes", None) or {}).values()):
+                process.terminate()
+            raise
+    return [finished[index] for index in range(len(tasks))]
+
+
+class Progress(Generic[Result]):
+    """An ``on_result`` for :func:`run_tasks`: one log line per finished task.
+
+    Each line is ``[k/n] <describe(result)>; elapsed <time>, ETA <time>``, the ETA
+    assuming the remaining tasks take as long as the finished ones on average.
+    """
+
+    def __init__(
+        self,
+        total: int,
+        describe: Callable[[Result], str],
+        logger: logging.Logger = log,
+    ) -> None:
+        self.total = total
+        self.describe = describe
+        self.logger = logger
+        self.done = 0
+        self.start = time.perf_counter()
+
+    def __call__(self, result: Result) -> None:
+        from nao_gpdm.reporting import format_duration
+
+        self.done += 1
+        elapsed = time.perf_counter() - self.start
+        remaining = elapsed / self.done * (self.total - self.done)
+        self.logger.info(
+            "[%d/%d] %s; elapsed %s, ETA %s",
+            self.done,
+            self.total,
+            self.describe(result),
+            format_duration(elapsed),
+            format_duration(remaining),
+        )

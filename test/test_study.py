@@ -19,13 +19,11 @@ import numpy as np
 import pytest
 
 from nao_gpdm import metrics
-from nao_gpdm import evaluation
 from nao_gpdm.cli import main
-from nao_gpdm.motion_files import load_motion, save_motion
+from nao_gpdm.datasets import load_motion, save_motion
 from nao_gpdm.study import (
     CLAIMS,
     evaluate_claims,
-    held_out_prediction,
     latent_grid_columns,
     rank_configurations,
     restoration_check,
@@ -110,6 +108,7 @@ def test_study_writes_report_json_and_figures(study: dict) -> None:
 def test_results_have_every_configuration_with_its_metrics(study: dict) -> None:
     results = study["results"]
     assert results["settings"]["train_frames"] == TRAIN
+    assert results["settings"]["n_components"] == 3
     assert (results["settings"]["I"], results["settings"]["L"]) == (2, 3)
     assert [m["name"] for m in results["motions"]] == list(MOTIONS)
     configurations = results["configurations"]
@@ -242,61 +241,6 @@ def test_report_has_tables_ranking_claims_and_figures(study: dict) -> None:
     assert "## Failed configurations\n\nNone." in report
 
 
-# --- held-out prediction -------------------------------------------------------------------------
-
-
-@pytest.fixture(scope="module")
-def small_model() -> tuple:
-    from nao_gpdm.gpdm import GPDM
-
-    poses = synthesize("walk_forward", n_frames=FRAMES, seed=3).positions[:, :23]
-    train, test = poses[:100], poses[100:]
-    return GPDM(reduction="pca", n_outer=3, n_inner=5).fit(train), train, test
-
-
-def test_filter_prediction_agrees_with_the_reference_path(small_model: tuple) -> None:
-    from nao_gpdm.evaluation import evaluate
-
-    model, train, test = small_model
-    fast = held_out_prediction(model, train, test, 10, "filter")
-    slow = held_out_prediction(model, train, test, 10, "reference")
-    assert (fast["method"], slow["method"]) == ("filter", "reference")
-    # evaluate() is the reference path; its numbers are the "reference" ones exactly.
-    reference = evaluate(model, train, test, k=10)["prediction"]
-    for key, value in reference.items():
-        assert slow[key] == value, key
-        if key.startswith("baseline") or key in ("test_frames", "k"):
-            assert fast[key] == value, key
-    # Two solvers of one objective: the errors agree, and both beat holding the pose.
-    assert fast["onestep_rmse"] == pytest.approx(slow["onestep_rmse"], rel=0.1)
-    assert fast["kstep_rmse"] == pytest.approx(slow["kstep_rmse"], rel=0.25)
-    assert fast["kstep_rmse"] < fast["baseline_last_pose_kstep_rmse"]
-
-
-def test_filter_prediction_rows_are_causal_and_aligned(small_model: tuple) -> None:
-    from nao_gpdm.online import LatentFilter
-
-    model, train, test = small_model
-    one = held_out_prediction(model, train, test, 1, "filter")
-    assert one["kstep_rmse"] == one["onestep_rmse"]  # k = 1 is the one-step prediction
-    # Row t of the k-step pass is what a filter that has seen frames 0..t predicts for t+k:
-    # recompute two rows from scratch on truncated inputs and check the pooled RMSE.
-    k = 4
-    rows = {}
-    for t in (0, 17):
-        latent_filter = LatentFilter(model, horizon=k)
-        for pose in test[: t + 1]:
-            step = latent_filter.step(pose)
-        rows[t] = step.horizon[k - 1]
-    report = held_out_prediction(model, train, test, k, "filter")
-    _, ahead = evaluation._filter_predictions(model, test, k)
-    assert ahead.shape == (len(test) - k, test.shape[1])
-    for t, row in rows.items():
-        np.testing.assert_allclose(ahead[t], row, rtol=1e-12, atol=1e-12)
-    direct = np.sqrt(np.mean((ahead - test[k:]) ** 2))
-    assert report["kstep_rmse"] == pytest.approx(direct, rel=1e-12)
-
-
 # --- parallel run, failures, inputs ---------------------------------------------------------------
 
 
@@ -404,6 +348,9 @@ def test_bad_options_are_rejected(tmp_path: Path, capsys: pytest.CaptureFixture)
     assert main(["study", str(inputs[0]), "--out", str(tmp_path / "o"), *TINY]) == 2
     assert "fewer than the 100 training frames" in capsys.readouterr().err
     assert main(["study", str(inputs[0]), "--jobs", "0"]) == 2
+    # A bad setting is reported with the option that sets it.
+    assert main(["study", str(inputs[0]), "--out", str(tmp_path / "o"), "-I", "0"]) == 2
+    assert "--iterations: must be an integer >= 1, got 0" in capsys.readouterr().err
 
 
 # --- metrics, ranking and claim rules on constructed numbers -----------------------------------

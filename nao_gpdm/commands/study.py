@@ -2,8 +2,8 @@
 
 For each motion x reduction x model it fits a (B-)GPDM with the paper's settings
 and writes a report folder: ``report.md`` (tables, rankings, the verdict on the
-paper's claims), ``results.json`` and the paper-style PNG figures. See
-:mod:`nao_gpdm.study`.
+paper's claims), ``results.json`` and the paper-style PNG figures. The study
+itself is :mod:`nao_gpdm.study`; this module turns the options into its settings.
 """
 
 from __future__ import annotations
@@ -13,8 +13,27 @@ import logging
 import os
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from nao_gpdm.study import StudySettings
 
 log = logging.getLogger(__name__)
+
+# StudySettings field -> the option that sets it, so an error names what to change.
+OPTION_FOR_FIELD = {
+    "reductions": "--reductions",
+    "models": "--models",
+    "train_frames": "--train-frames",
+    "n_components": "--dims",
+    "n_outer": "--iterations",
+    "n_inner": "--inner",
+    "seed": "--seed",
+    "k": "--steps-ahead",
+    "rollout_steps": "--rollout-steps",
+    "joints": "--joints",
+    "prediction": "--prediction",
+}
 
 
 def default_inputs() -> list[Path]:
@@ -154,26 +173,41 @@ def _motion_names(paths: list[Path]) -> list[str]:
     return names
 
 
-def run(args: argparse.Namespace) -> int:
-    from nao_gpdm.motion_files import load_motion
+def settings_from_args(args: argparse.Namespace) -> StudySettings:
+    """The :class:`~nao_gpdm.study.StudySettings` of the options, checked.
+
+    Raises:
+        ValueError: a bad value, its message starting with the option to change.
+    """
+    from nao_gpdm.exceptions import ParameterError
     from nao_gpdm.reduction import REDUCTION_NAMES
-    from nao_gpdm.study import MODEL_NAMES, StudySettings, prepare_motion, run_study
+    from nao_gpdm.study import MODEL_NAMES, StudySettings
+
+    try:
+        return StudySettings(
+            reductions=args.reductions or REDUCTION_NAMES,
+            models=args.models or MODEL_NAMES,
+            train_frames=args.train_frames,
+            n_components=args.dims,
+            n_outer=args.iterations,
+            n_inner=args.inner,
+            seed=args.seed,
+            k=args.steps_ahead,
+            rollout_steps=args.rollout_steps,
+            joints=args.joints,
+            prediction=args.prediction,
+        ).check()
+    except ParameterError as exc:
+        raise ValueError(f"{OPTION_FOR_FIELD.get(exc.field, exc.field)}: {exc.reason}") from None
+
+
+def run(args: argparse.Namespace) -> int:
+    from nao_gpdm.datasets import load_motion
+    from nao_gpdm.study import prepare_motion, run_study
 
     if args.jobs is not None and args.jobs < 1:
         raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
-    settings = StudySettings(
-        reductions=args.reductions or REDUCTION_NAMES,
-        models=args.models or MODEL_NAMES,
-        train_frames=args.train_frames,
-        n_components=args.dims,
-        n_outer=args.iterations,
-        n_inner=args.inner,
-        seed=args.seed,
-        k=args.steps_ahead,
-        rollout_steps=args.rollout_steps,
-        joints=args.joints,
-        prediction=args.prediction,
-    ).check()
+    settings = settings_from_args(args)
     paths = list(args.inputs) or default_inputs()
     motions = []
     for path, name in zip(paths, _motion_names(paths)):
