@@ -6,13 +6,20 @@ tests report, so every number in a report is computed one way.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import math
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 
 from nao_gpdm import metrics
-from nao_gpdm.baselines import LastPoseBaseline, LinearARBaseline, evaluate_kstep, evaluate_onestep
+from nao_gpdm.baselines import (
+    HORIZONS,
+    baseline_table,
+    evaluate_kstep,
+    evaluate_onestep,
+    fit_baselines,
+)
 from nao_gpdm.gpdm import GPDM
 
 #: How held-out predictions are computed: the online filter's Newton solver, or the
@@ -90,47 +97,54 @@ def causal_predictions(
     return ahead[1], ahead[int(k)][: max(len(poses) - int(k), 0)]
 
 
-def _precomputed(predictions: np.ndarray) -> Callable[..., np.ndarray]:
-    """A predictor for :func:`nao_gpdm.baselines.evaluate_kstep` that returns rows
-    computed by one causal pass (valid because row t used frames <= t only)."""
-
-    def predict(inputs: np.ndarray, *_: Any) -> np.ndarray:
-        if len(inputs) > len(predictions):
-            raise ValueError(f"{len(inputs)} inputs, {len(predictions)} predictions")
-        return predictions[: len(inputs)]
-
-    return predict
-
-
 def held_out_prediction(
-    model: Any, train: np.ndarray, test: np.ndarray, k: int, method: str = "filter"
+    model: GPDM,
+    train: np.ndarray,
+    test: np.ndarray,
+    k: int,
+    method: str = "filter",
+    horizons: Sequence[int] = HORIZONS,
 ) -> dict[str, Any]:
-    """One- and ``k``-step joint-space RMSE on ``test`` with the baselines: the keys of
-    :func:`evaluate`'s ``prediction`` plus ``method``.
+    """The model's joint-space RMSE on ``test`` beside the simple predictors of
+    METHOD.md §4 (each fitted on ``train`` only), and its skill.
 
     ``method`` is one of :data:`PREDICTION_METHODS`: the online filter with its
     Newton solver (``"filter"``) or with the scipy reference solver
-    (``"reference"``); both through :func:`causal_predictions`, the predictor's own
-    computation. The RMSEs go through :func:`nao_gpdm.baselines.evaluate_onestep` /
-    ``evaluate_kstep``, so the protocol (row t predicts t+k from frames <= t) is
-    the baselines'.
-    """
+    (``"reference"``); either way one causal pass of the predictor's own
+    computation (:meth:`GPDM.predict_horizons`), so row t predicts t+k from frames
+    <= t, the baselines' protocol (:func:`nao_gpdm.baselines.evaluate_kstep`).
 
+    Returns a JSON-able dict: ``horizons`` maps each horizon to the RMSE of the
+    model and of every baseline and the ``skill`` (the model's RMSE over the best
+    baseline's: below 1 beats them all; :func:`nao_gpdm.baselines.baseline_table`,
+    all on the same target frames); ``skill_1`` and ``skill_k`` pick two of them;
+    ``onestep_rmse``, ``kstep_rmse`` and the ``baseline_*`` keys are the one- and
+    ``k``-step errors over every held-out frame (the reports before the skill).
+    """
     if method not in PREDICTION_METHODS:
         raise ValueError(f"method must be one of {PREDICTION_METHODS}, got {method!r}")
-    one, ahead = causal_predictions(model, test, k, _SOLVERS[method])
-    onestep = evaluate_onestep(_precomputed(one), test)
-    kstep = evaluate_kstep(_precomputed(ahead), test, k)
-    last = LastPoseBaseline().fit(train)
-    linear = LinearARBaseline().fit(train)
+    steps = sorted({1, int(k), *(int(h) for h in horizons)})
+    ahead = model.predict_horizons(test, steps, solver=_SOLVERS[method])
+
+    def predict(inputs: np.ndarray, n: int) -> np.ndarray:
+        # valid because row t of each pass used frames <= t only
+        return ahead[n][: len(inputs)]
+
+    baselines = fit_baselines(train)
+    table = baseline_table(baselines, test, horizons, predict_ahead=predict)
+    last, pca = baselines["last_pose"], baselines["pca3_ar1"]
     return {
         "method": method,
         "test_frames": int(test.shape[0]),
         "k": int(k),
-        "onestep_rmse": onestep,
-        "kstep_rmse": kstep,
+        "onestep_rmse": evaluate_onestep(lambda inputs: predict(inputs, 1), test),
+        "kstep_rmse": evaluate_kstep(predict, test, k),
         "baseline_last_pose_rmse": evaluate_onestep(last.predict_next, test),
         "baseline_last_pose_kstep_rmse": evaluate_kstep(last.predict_ahead, test, k),
-        "baseline_ar1_pca3_rmse": evaluate_onestep(linear.predict_next, test),
-        "baseline_ar1_pca3_kstep_rmse": evaluate_kstep(linear.predict_ahead, test, k),
+        "baseline_ar1_pca3_rmse": evaluate_onestep(pca.predict_next, test),
+        "baseline_ar1_pca3_kstep_rmse": evaluate_kstep(pca.predict_ahead, test, k),
+        "skill_1": table[1]["skill"] if 1 in table else math.nan,
+        "skill_k": table[int(k)]["skill"] if int(k) in table else math.nan,
+        "ar_order": int(baselines["ar"].order_),
+        "horizons": {str(h): row for h, row in table.items()},
     }

@@ -41,6 +41,10 @@ class ParameterError(ValueError):
         self.reason = reason
         super().__init__(f"{field}: {reason}")
 
+    def __reduce__(self):
+        # pickled across process pools (the demo, the study) by its two arguments
+        return (type(self), (self.field, self.reason))
+
 
 class DataError(ValueError):
     """Input data that cannot be used; the message says what to fix."""
