@@ -1,8 +1,12 @@
 """Build description of nao_gpdm, an ament_python package that also installs with pip.
 
-colcon (``colcon build``) runs this file with ``egg_info build install`` and setup.cfg sends
-the executables to ``lib/nao_gpdm`` for ``ros2 run``; pip builds a wheel from it and puts
-the same executables into ``<venv>/bin``.
+colcon runs this file with ``egg_info build install`` (``colcon build``) or ``develop``
+(``colcon build --symlink-install``), and setup.cfg sends the executables to
+``lib/nao_gpdm`` for ``ros2 run``; pip builds a wheel (or an editable install) from it
+and puts the same executables into ``<venv>/bin``. The node code is in the top-level
+``nodes/``; ``nao_gpdm/nodes`` is a symlink to it, so it is the subpackage
+``nao_gpdm.nodes`` for every one of these routes (test/test_colcon.py builds both
+colcon ways for real).
 """
 
 from glob import glob
@@ -46,12 +50,10 @@ setup(
     maintainer=_manifest.findtext("maintainer").strip(),
     maintainer_email=_manifest.find("maintainer").get("email"),
     python_requires=">=3.11",
-    # The top-level nodes/ directory is the subpackage nao_gpdm.nodes.
-    packages=[
-        *find_packages(include=[PACKAGE, f"{PACKAGE}.*"]),
-        f"{PACKAGE}.nodes",
-    ],
-    package_dir={f"{PACKAGE}.nodes": "nodes"},
+    # nao_gpdm/nodes is a symlink to the top-level nodes/, so the nodes are an ordinary
+    # subpackage: no package_dir mapping, which `setup.py develop` (colcon build
+    # --symlink-install) and editable installs cannot follow for a nested package.
+    packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*"]),
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
@@ -88,6 +90,10 @@ setup(
             # test_package_layout runs setup.py as colcon does; no upper bound, since on a
             # ROS machine it is the system's setuptools that runs it.
             "setuptools>=65.5",
+            # test_colcon runs the real `colcon build` (and --symlink-install) in a
+            # temporary workspace; colcon-ros's ament_python build needs ament_package.
+            "colcon-common-extensions>=0.3.0,<0.4",
+            "ros-jazzy-ament-package>=0.16.4,<0.17",
         ],
     },
     entry_points={"console_scripts": CONSOLE_SCRIPTS},

@@ -18,6 +18,8 @@ predictor:
     reset_gap_s: 0.5
     # Clip outputs to the NAO joint limits (needs NAO joint names in the model).
     clamp: true
+    # Fewest finite model joints an input needs; 0: half the model's joints.
+    min_observed: 0
     joint_states_topic: /joint_states
     # "~" is the node's namespace: /predictor/... by default.
     latent_topic: ~/latent

@@ -9,7 +9,6 @@ not stop in time.
 
 from __future__ import annotations
 
-import importlib.util
 import os
 import queue
 import signal
@@ -23,7 +22,18 @@ from pathlib import Path
 from typing import Any
 
 import nao_gpdm
-from nao_gpdm.commands.record import yaml_parameter
+
+# Re-exported: the demo, benchmarks and tests build their node command lines from here.
+from nao_gpdm.ros_params import ros_args
+
+__all__ = [
+    "SOURCE_ROOT",
+    "NodeProcess",
+    "node_command",
+    "node_process",
+    "ros_args",
+    "ros_env",
+]
 
 # The source tree this package runs from (it has nodes/ beside nao_gpdm/), if any.
 _SOURCE_ROOT = Path(nao_gpdm.__file__).resolve().parents[1]
@@ -49,21 +59,8 @@ def ros_env(domain_id: int, python_path: Sequence[str | Path] = ()) -> dict[str,
 
 
 def node_command(node: str) -> list[str]:
-    """The command that runs ``nao_gpdm.nodes.<node>``, installed or from the source tree.
-
-    After ``pip install -e .`` the nodes import as ``nao_gpdm.nodes``; in a bare source
-    tree ``nodes/`` is not yet that package, so it is registered under that name
-    first (as :func:`nao_gpdm.commands.record.ensure_nodes_package` does).
-    """
-    if importlib.util.find_spec("nao_gpdm.nodes") is not None:
-        return [sys.executable, "-m", f"nao_gpdm.nodes.{node}"]
-    bootstrap = (
-        "import runpy, sys; "
-        "from nao_gpdm.commands.record import ensure_nodes_package; "
-        "ensure_nodes_package(); "
-        f"runpy.run_module('nao_gpdm.nodes.{node}', run_name='__main__', alter_sys=True)"
-    )
-    return [sys.executable, "-c", bootstrap]
+    """The command that runs the node ``nao_gpdm.nodes.<node>`` with this interpreter."""
+    return [sys.executable, "-m", f"nao_gpdm.nodes.{node}"]
 
 
 class NodeProcess:
@@ -212,11 +209,3 @@ def node_process(
             proc.stop(signal.SIGINT, timeout=stop_timeout)
         finally:
             proc.kill()
-
-
-def ros_args(**parameters: object) -> list[str]:
-    """``--ros-args -p name:=value ...`` with values written as YAML."""
-    argv = ["--ros-args"]
-    for name, value in parameters.items():
-        argv += yaml_parameter(name, value)
-    return argv

@@ -22,6 +22,8 @@ from rclpy.qos import (
 )
 
 from nao_gpdm.bag.qos import normalize_qos_profile
+from nao_gpdm.ros_params import NodeParameterError, check_at_least
+from nao_gpdm.validation import check_choice
 
 # rosbag2 and the rmw graph spell "infinite" as INT64_MAX nanoseconds.
 _INFINITE_NS = 2**63 - 1
@@ -35,6 +37,7 @@ _POLICY_ENUMS: dict[str, type] = {
     "liveliness": LivelinessPolicy,
 }
 _DURATION_KEYS = ("deadline", "lifespan", "liveliness_lease_duration")
+RELIABILITIES = ("reliable", "best_effort")
 
 
 class UnknownMessageTypeError(ValueError):
@@ -145,13 +148,12 @@ def recording_qos(
     only that, as ``ros2 bag record`` does; ``"best_effort"`` always subscribes best
     effort. Durability is transient-local only when every publisher offers it, so
     latched topics keep their last message.
+
+    Raises:
+        NodeParameterError: ``reliability`` is neither, or ``depth`` is below 1.
     """
-    if reliability not in ("reliable", "best_effort"):
-        raise ValueError(
-            f"qos_reliability must be 'reliable' or 'best_effort', got {reliability!r}"
-        )
-    if depth < 1:
-        raise ValueError(f"qos_depth must be at least 1, got {depth}")
+    check_choice("qos_reliability", reliability, RELIABILITIES, error=NodeParameterError)
+    check_at_least("qos_depth", depth, 1)
     offers = [normalize_qos_profile(profile) for profile in offered]
     reason = f"{reliability} as requested"
     policy = ReliabilityPolicy.RELIABLE
@@ -191,17 +193,3 @@ def playback_qos(offered: Iterable[Mapping[str, Any]], default_depth: int) -> Qo
         reliability=ReliabilityPolicy.RELIABLE,
         durability=DurabilityPolicy.VOLATILE,
     )
-
-
-def parse_remappings(pairs: Iterable[str]) -> dict[str, str]:
-    """``["/a:=/b", ...]`` as ``{"/a": "/b"}``; a malformed entry raises ValueError."""
-    remap: dict[str, str] = {}
-    for pair in pairs:
-        source, sep, target = pair.partition(":=")
-        source, target = source.strip(), target.strip()
-        if not sep or not source or not target:
-            raise ValueError(f"remap entry {pair!r} is not of the form 'from:=to'")
-        if source in remap:
-            raise ValueError(f"remap: topic {source!r} is remapped twice")
-        remap[source] = target
-    return remap

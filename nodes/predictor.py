@@ -30,10 +30,13 @@ and the node publishes (topic names are parameters; ``~`` is the node's namespac
 Other parameters: ``model`` (path, required), ``mode`` (``filter`` | ``generate``),
 ``horizon`` (10), ``rate_hz`` (0: the model's training rate from its file),
 ``reset_gap_s`` (0.5: a longer stamp gap restarts the filter), ``clamp`` (true),
-``input_reliability`` (``reliable`` | ``best_effort``), ``qos_depth`` (1000: bursts wait, not dropped),
-``start_latent`` (double array; generate mode's start, default the first training
-latent), ``generate_steps`` (0: forever), ``wait_for_subscribers`` (generate mode:
-start once the joint commands have this many subscribers; 0: at once).
+``min_observed`` (0: half the model's joints; an input with fewer finite model
+joints is dropped), ``input_reliability`` (``reliable`` | ``best_effort``),
+``qos_depth`` (1000: bursts wait, not dropped), ``start_latent`` (double array;
+generate mode's start, default the first training latent), ``generate_steps`` (0:
+forever), ``wait_for_subscribers`` (generate mode: start once the joint commands
+have this many subscribers; 0: at once). All but the model and the topics are
+:class:`nao_gpdm.streaming.PredictorSettings`, which checks them.
 
 In ``generate`` mode no input is needed: the model's mean rollout is published as
 joint commands (and latents) at the model's rate, the paper's "motion
@@ -51,24 +54,16 @@ model file that is missing or corrupt.
 from __future__ import annotations
 
 import array
-import os
 import sys
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-import rclpy
 from builtin_interfaces.msg import Duration as DurationMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PointStamped
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.exceptions import (
-    NameValidationException,
-    ParameterException,
-    ParameterUninitializedException,
-)
-from rclpy.executors import ExternalShutdownException
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -77,17 +72,26 @@ from std_msgs.msg import ColorRGBA, Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
-from nao_gpdm.model_io import ModelFileError, load_model
-from nao_gpdm.streaming import ModelMismatchError, Prediction, Rejection, StreamPredictor
+from nao_gpdm.exceptions import ModelFileError, ModelMismatchError
+from nao_gpdm.model_io import load_model
+from nao_gpdm.nodes._main import (
+    BAD_PARAMETER,
+    EXIT_DATAERR,
+    EXIT_NOINPUT,
+    ExitOn,
+    run_node,
+)
+from nao_gpdm.ros_params import NodeParameterError
+from nao_gpdm.streaming import Prediction, PredictorSettings, Rejection, StreamPredictor
 
-RCLError = _rclpy.RCLError  # what rclpy.init raises for bad --ros-args
-EXIT_USAGE = os.EX_USAGE
-EXIT_DATAERR = os.EX_DATAERR
-EXIT_NOINPUT = os.EX_NOINPUT
 _NS_PER_S = 1_000_000_000
-MODES = ("filter", "generate")
 # Queued inputs one callback takes beyond the one the executor handed it.
 DRAIN_LIMIT = 64
+EXITS = (
+    ExitOn((ModelFileError, OSError), EXIT_NOINPUT, "cannot load the model"),
+    ExitOn((ModelMismatchError,), EXIT_DATAERR, "the model does not fit this robot"),
+    BAD_PARAMETER,
+)
 
 
 def _duration_msg(ns: int) -> DurationMsg:
@@ -108,6 +112,52 @@ class PredictorNode(Node):
 
     def __init__(self, **kwargs: Any) -> None:
         super().__init__("predictor", **kwargs)
+        self._declare_parameters()
+        self.settings = settings = self._settings()
+        param = self._param
+        model_path = param("model")
+        if not model_path:
+            raise NodeParameterError("model", "is empty: give the model file (-p model:=walk.npz)")
+        self.model = load_model(model_path)  # ModelFileError / OSError: exit 66
+        try:
+            self.core = StreamPredictor(self.model, settings)
+        except ModelMismatchError as exc:  # exit 65
+            raise ModelMismatchError(f"{model_path}: {exc}") from exc
+        self.joint_names = list(self.core.joint_names)
+        self.dims = self.model.n_components
+        self._create_publishers()
+        self._last: Prediction | None = None
+        if settings.markers_period_s > 0:
+            self.create_timer(settings.markers_period_s, self.publish_markers)
+        if settings.diagnostics_period_s > 0:
+            self.create_timer(settings.diagnostics_period_s, self.publish_diagnostics)
+
+        if settings.mode == "generate":
+            self._waiting_for = settings.wait_for_subscribers
+            if self._waiting_for:
+                self.get_logger().info(
+                    f"waiting for {self._waiting_for} subscriber(s) of "
+                    f"{self._pub_command.topic_name}"
+                )
+            self.create_timer(1.0 / self.core.rate_hz, self._generate_once)
+        else:
+            reliability = (
+                ReliabilityPolicy.RELIABLE
+                if settings.input_reliability == "reliable"
+                else ReliabilityPolicy.BEST_EFFORT
+            )
+            self._subscription = self.create_subscription(
+                JointState,
+                param("joint_states_topic"),
+                self.on_joint_state,
+                QoSProfile(depth=settings.qos_depth, reliability=reliability),
+            )
+        self.get_logger().info(
+            f"{settings.mode}: model {model_path} ({len(self.joint_names)} joints, "
+            f"{self.dims}-D, {self.core.rate_hz:g} Hz, horizon {settings.horizon})"
+        )
+
+    def _declare_parameters(self) -> None:
         describe = ParameterDescriptor
         declare = self.declare_parameter
         declare("model", "", describe(description="model file (.npz) from nao-gpdm train/fit"))
@@ -116,6 +166,7 @@ class PredictorNode(Node):
         declare("rate_hz", 0.0, describe(description="model step rate; 0: the model file's"))
         declare("reset_gap_s", 0.5, describe(description="stamp gap that restarts the filter"))
         declare("clamp", True, describe(description="clip outputs to the NAO joint limits"))
+        declare("min_observed", 0, describe(description="finite joints an input needs; 0: half"))
         declare("joint_states_topic", "/joint_states", describe(description="input"))
         declare("latent_topic", "~/latent", describe(description="PointStamped (3-D)"))
         declare("next_latent_topic", "~/next_latent", describe(description="PointStamped (3-D)"))
@@ -142,47 +193,41 @@ class PredictorNode(Node):
             describe(description="generate mode: start once the commands have this many"),
         )
 
+    def _settings(self) -> PredictorSettings:
+        """Every parameter but the model and the topics, checked (NodeParameterError)."""
         param = self._param
-        self.mode = param("mode")
-        if self.mode not in MODES:
-            raise ValueError(f"mode must be one of {MODES}, got {self.mode!r}")
-        horizon = int(param("horizon"))
-        if horizon < 1:
-            raise ValueError(f"horizon must be >= 1, got {horizon}")
-        depth = int(param("qos_depth"))
-        if depth < 1:
-            raise ValueError(f"qos_depth must be >= 1, got {depth}")
-        reliability = param("input_reliability")
-        if reliability not in ("reliable", "best_effort"):
-            raise ValueError(
-                f"input_reliability must be 'reliable' or 'best_effort', got {reliability!r}"
-            )
-        self.frame_id = param("frame_id")
-        model_path = param("model")
-        if not model_path:
-            raise ValueError("model is empty: give the model file (-p model:=walk.npz)")
+        return PredictorSettings(
+            mode=param("mode"),
+            horizon=param("horizon"),
+            rate_hz=param("rate_hz"),
+            reset_gap_s=param("reset_gap_s"),
+            clamp=param("clamp"),
+            min_observed=param("min_observed"),
+            start_latent=tuple(self._optional_param("start_latent") or ()),
+            generate_steps=param("generate_steps"),
+            wait_for_subscribers=param("wait_for_subscribers"),
+            input_reliability=param("input_reliability"),
+            qos_depth=param("qos_depth"),
+            markers_period_s=param("markers_period_s"),
+            diagnostics_period_s=param("diagnostics_period_s"),
+            frame_id=param("frame_id"),
+        )
 
-        self.model = load_model(model_path)  # ModelFileError / OSError: exit 66
-        rate_hz = float(param("rate_hz")) or float(self.model.metadata_.get("rate_hz", 0.0))
-        if not rate_hz > 0:
-            raise ValueError(
-                f"{model_path} does not record its rate; set rate_hz (the rate it was fitted at)"
-            )
-        self.rate_hz = rate_hz
+    def _param(self, name: str) -> Any:
+        return self.get_parameter(name).value
+
+    def _optional_param(self, name: str) -> Any:
+        # A parameter declared by type only reads as uninitialized until it is given
+        # (an empty YAML list does not count), which here means "use the default".
         try:
-            self.core = StreamPredictor(
-                self.model,
-                step_s=1.0 / rate_hz,
-                horizon=horizon,
-                reset_gap_s=float(param("reset_gap_s")),
-                clamp=bool(param("clamp")),
-            )
-        except ModelMismatchError as exc:  # exit 65; other ValueErrors are parameters (64)
-            raise ModelMismatchError(f"{model_path}: {exc}") from exc
-        self.joint_names = list(self.core.joint_names)
-        self.dims = self.model.n_components
+            return self.get_parameter(name).value
+        except ParameterUninitializedException:
+            return None
 
-        out_qos = QoSProfile(depth=depth)
+    def _create_publishers(self) -> None:
+        param = self._param
+        frame_id = self.settings.frame_id
+        out_qos = QoSProfile(depth=self.settings.qos_depth)
         self._pub_latent = self._pub_next_latent = None
         if self.dims == 3:
             self._pub_latent = self.create_publisher(PointStamped, param("latent_topic"), out_qos)
@@ -203,62 +248,22 @@ class PredictorNode(Node):
         self._pub_diagnostics = self.create_publisher(
             DiagnosticArray, param("diagnostics_topic"), 10
         )
-        self._latent_names = [f"latent_{i}" for i in range(self.dims)]
-        self._msg_latent = PointStamped(header=Header(frame_id=self.frame_id))
-        self._msg_next_latent = PointStamped(header=Header(frame_id=self.frame_id))
-        self._msg_latent_state = JointState(
-            header=Header(frame_id=self.frame_id), name=self._latent_names
-        )
+        # The messages are built once and refilled for each prediction.
+        latent_names = [f"latent_{i}" for i in range(self.dims)]
+        self._msg_latent = PointStamped(header=Header(frame_id=frame_id))
+        self._msg_next_latent = PointStamped(header=Header(frame_id=frame_id))
+        self._msg_latent_state = JointState(header=Header(frame_id=frame_id), name=latent_names)
         self._msg_next_latent_state = JointState(
-            header=Header(frame_id=self.frame_id), name=self._latent_names
+            header=Header(frame_id=frame_id), name=latent_names
         )
         self._msg_command = JointState(name=self.joint_names)
         self._msg_trajectory = JointTrajectory(
             joint_names=self.joint_names,
             points=[
                 JointTrajectoryPoint(time_from_start=_duration_msg((i + 1) * self.core.step_ns))
-                for i in range(horizon)
+                for i in range(self.settings.horizon)
             ],
         )
-        self._last: Prediction | None = None
-        self._generated = 0
-
-        markers_period = float(param("markers_period_s"))
-        diagnostics_period = float(param("diagnostics_period_s"))
-        if markers_period < 0 or diagnostics_period < 0:
-            raise ValueError("markers_period_s and diagnostics_period_s must be >= 0")
-        if markers_period > 0:
-            self.create_timer(markers_period, self.publish_markers)
-        if diagnostics_period > 0:
-            self.create_timer(diagnostics_period, self.publish_diagnostics)
-
-        if self.mode == "generate":
-            self._start_generate(self._optional_param("start_latent"), int(param("generate_steps")))
-        else:
-            in_qos = QoSProfile(
-                depth=depth,
-                reliability=ReliabilityPolicy.RELIABLE
-                if reliability == "reliable"
-                else ReliabilityPolicy.BEST_EFFORT,
-            )
-            self._subscription = self.create_subscription(
-                JointState, param("joint_states_topic"), self.on_joint_state, in_qos
-            )
-        self.get_logger().info(
-            f"{self.mode}: model {model_path} ({len(self.joint_names)} joints, {self.dims}-D, "
-            f"{rate_hz:g} Hz, horizon {horizon})"
-        )
-
-    def _param(self, name: str) -> Any:
-        return self.get_parameter(name).value
-
-    def _optional_param(self, name: str) -> Any:
-        # A parameter declared by type only reads as uninitialized until it is given
-        # (an empty YAML list does not count), which here means "use the default".
-        try:
-            return self.get_parameter(name).value
-        except ParameterUninitializedException:
-            return None
 
     # -- filter mode ---------------------------------------------------------------------
     def on_joint_state(self, msg: JointState) -> None:
@@ -343,49 +348,29 @@ class PredictorNode(Node):
             publisher.publish(msg)
 
     # -- generate mode -------------------------------------------------------------------
-    def _start_generate(self, start: Sequence[float] | None, steps: int) -> None:
-        if steps < 0:
-            raise ValueError(f"generate_steps must be >= 0, got {steps}")
-        latent = np.asarray(start if start else self.model.latent_[0], dtype=float)
-        if latent.shape != (self.dims,) or not np.all(np.isfinite(latent)):
-            raise ValueError(
-                f"start_latent must be {self.dims} finite numbers, got {latent.tolist()}"
-            )
-        self._gen_latent = latent
-        self._gen_steps = steps
-        self._gen_wait_for = int(self._param("wait_for_subscribers"))
-        if self._gen_wait_for < 0:
-            raise ValueError(f"wait_for_subscribers must be >= 0, got {self._gen_wait_for}")
-        if self._gen_wait_for:
-            self.get_logger().info(
-                f"waiting for {self._gen_wait_for} subscriber(s) of {self._pub_command.topic_name}"
-            )
-        self.create_timer(1.0 / self.rate_hz, self._generate_once)
-
     def _generate_once(self) -> None:
-        if self._gen_steps and self._generated >= self._gen_steps:
-            return
-        if self._gen_wait_for:
+        if self._waiting_for:
             # A bridge or recorder that joins late would miss the start of the motion.
-            if self._pub_command.get_subscription_count() < self._gen_wait_for:
+            if self._pub_command.get_subscription_count() < self._waiting_for:
                 return
-            self._gen_wait_for = 0
+            self._waiting_for = 0
             self.get_logger().info("generating")
-        latent, pose = self.core.generate(self._gen_latent, 1)
-        self._gen_latent = latent[1]
+        step = self.core.generate_next()
+        if step is None:
+            return
+        latent, pose = step
         stamp_ns = self.get_clock().now().nanoseconds
         if self._pub_latent is not None:
-            self._publish_point(self._pub_latent, self._msg_latent, stamp_ns, latent[1])
-        self._publish_state(self._pub_latent_state, self._msg_latent_state, stamp_ns, latent[1])
-        self._publish_state(self._pub_command, self._msg_command, stamp_ns, pose[1])
-        self._generated += 1
-        if self._gen_steps and self._generated == self._gen_steps:
-            self.get_logger().info(f"generated {self._generated} poses")
+            self._publish_point(self._pub_latent, self._msg_latent, stamp_ns, latent)
+        self._publish_state(self._pub_latent_state, self._msg_latent_state, stamp_ns, latent)
+        self._publish_state(self._pub_command, self._msg_command, stamp_ns, pose)
+        if self.core.generated == self.settings.generate_steps:
+            self.get_logger().info(f"generated {self.core.generated} poses")
 
     # -- periodic ------------------------------------------------------------------------
     def publish_markers(self) -> None:
         stamp = self.get_clock().now().to_msg()
-        header = Header(stamp=stamp, frame_id=self.frame_id)
+        header = Header(stamp=stamp, frame_id=self.settings.frame_id)
 
         def points(latent: np.ndarray) -> list[Point]:
             padded = np.zeros((len(latent), 3))
@@ -400,9 +385,7 @@ class PredictorNode(Node):
         training.pose.orientation.w = 1.0
         training.points = points(self.model.latent_)
         markers = [training]
-        current_latent = (
-            self._last.step.latent if self._last is not None else getattr(self, "_gen_latent", None)
-        )
+        current_latent = self.core.latent_
         if current_latent is not None:
             current = Marker(
                 header=header, ns="current", id=1, type=Marker.SPHERE, action=Marker.ADD
@@ -433,13 +416,13 @@ class PredictorNode(Node):
         if dropped:
             level = DiagnosticStatus.WARN
             message += f", {dropped} inputs dropped"
-        if self.mode == "filter" and self.core.inputs == 0:
+        if self.settings.mode == "filter" and self.core.inputs == 0:
             message = f"waiting for input on {self._param('joint_states_topic')}"
         values = [
             KeyValue(key=key, value=f"{value:.6g}" if isinstance(value, float) else str(value))
             for key, value in status.items()
         ]
-        values.append(KeyValue(key="mode", value=self.mode))
+        values.append(KeyValue(key="mode", value=self.settings.mode))
         self._pub_diagnostics.publish(
             DiagnosticArray(
                 header=Header(stamp=self.get_clock().now().to_msg()),
@@ -464,36 +447,7 @@ class PredictorNode(Node):
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    logger = rclpy.logging.get_logger("predictor")
-    try:
-        rclpy.init(args=args)
-    except RCLError as exc:
-        # rcl parses --ros-args here: a missing or malformed --params-file ends up here.
-        logger.error(f"bad ROS arguments (is the --params-file there and valid YAML?): {exc}")
-        return EXIT_USAGE
-    node: PredictorNode | None = None
-    code = 0
-    try:
-        node = PredictorNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ModelFileError, OSError) as exc:
-        logger.error(f"cannot load the model: {exc}")
-        code = EXIT_NOINPUT
-    except ModelMismatchError as exc:
-        logger.error(f"the model does not fit this robot: {exc}")
-        code = EXIT_DATAERR
-    except (ValueError, ParameterException, NameValidationException) as exc:
-        logger.error(f"bad parameter: {exc}")
-        code = EXIT_USAGE
-    finally:
-        if node is not None:
-            summary = node.summary()
-            node.destroy_node()
-            logger.info(summary)
-        rclpy.try_shutdown()
-    return code
+    return run_node("predictor", PredictorNode, args, EXITS)
 
 
 if __name__ == "__main__":

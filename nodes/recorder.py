@@ -25,7 +25,6 @@ full); what was flushed before the error stays on disk for ``nao-gpdm bag recove
 
 from __future__ import annotations
 
-import os
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -33,13 +32,20 @@ from typing import Any
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.exceptions import NameValidationException, ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.subscription import Subscription
 
 from nao_gpdm.bag.qos import qos_profiles_to_yaml
 from nao_gpdm.bag.writer import BagWriter
+from nao_gpdm.nodes._main import (
+    BAD_PARAMETER,
+    EXIT_CANTCREAT,
+    EXIT_IOERR,
+    EXIT_OK,
+    ExitOn,
+    Phase,
+    run_node,
+)
 from nao_gpdm.nodes._ros_common import (
     UnknownMessageTypeError,
     import_message_type,
@@ -47,10 +53,15 @@ from nao_gpdm.nodes._ros_common import (
     recording_qos,
     type_description_hash,
 )
+from nao_gpdm.ros_params import NodeParameterError
 
-EXIT_USAGE = os.EX_USAGE
-EXIT_CANTCREAT = os.EX_CANTCREAT
-EXIT_IOERR = os.EX_IOERR
+# Before the node exists the bag could not be created (it exists, or the directory is
+# not writable); afterwards writing it failed.
+EXITS = (
+    ExitOn((OSError,), EXIT_CANTCREAT, "cannot record", Phase.STARTING),
+    ExitOn((OSError,), EXIT_IOERR, "cannot record", Phase.RUNNING),
+    BAD_PARAMETER,
+)
 
 # How many queued messages one callback takes beyond the one the executor handed
 # it. Taking them in a loop skips the executor's per-message overhead (the
@@ -106,7 +117,7 @@ class RecorderNode(Node):
         # Fail on bad QoS parameters before a bag directory exists.
         recording_qos([], self.qos_reliability, self.qos_depth)
         if not self.flush_interval > 0:
-            raise ValueError(f"flush_interval must be > 0 s, got {self.flush_interval}")
+            raise NodeParameterError("flush_interval", f"must be > 0 s, got {self.flush_interval}")
 
         # A message is in the file at most (writer interval + timer period) after it
         # arrived, so both get a share of flush_interval, leaving a quarter of it for
@@ -134,12 +145,12 @@ class RecorderNode(Node):
         names = []
         for topic in topics:
             if not isinstance(topic, str) or not topic.strip():
-                raise ValueError(f"topics: {topic!r} is not a topic name")
+                raise NodeParameterError("topics", f"holds {topic!r}, which is not a topic name")
             name = self.resolve_topic_name(topic.strip())
             if name not in names:
                 names.append(name)
         if not names:
-            raise ValueError("topics is empty: name at least one topic to record")
+            raise NodeParameterError("topics", "is empty: name at least one topic to record")
         return names
 
     def _discover(self) -> None:
@@ -259,48 +270,29 @@ class RecorderNode(Node):
         counts = ", ".join(f"{t}: {n}" for t, n in self.received.items()) or "no messages"
         return f"closed {self.output} ({counts})"
 
+    def finish(self, code: int, failure: str) -> tuple[int, str]:
+        """Close the bag on the way out: the exit code and the summary line for the log.
 
-def _log_error(text: str) -> None:
-    rclpy.logging.get_logger("recorder").error(text)
+        After a clean stop, what DDS delivered but the executor had not handed over
+        is written first; a failure to close is a write error (74).
+        """
+        try:
+            if code == EXIT_OK:
+                self.take_remaining()
+            summary = self.close()
+        except OSError as exc:
+            summary = f"closing the bag failed: {exc}"
+            code = code or EXIT_IOERR
+        if code == EXIT_IOERR:
+            summary = (
+                f"stopped; {self.output} is incomplete, `nao-gpdm bag recover "
+                f"{self.output}` completes it with every message flushed before the error"
+            )
+        return code, summary
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    rclpy.init(args=args)
-    node: RecorderNode | None = None
-    code = 0
-    try:
-        node = RecorderNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except OSError as exc:
-        # Before the node exists the bag could not be created (it exists, or the
-        # directory is not writable); afterwards writing it failed.
-        _log_error(f"cannot record: {exc}")
-        code = EXIT_IOERR if node is not None else EXIT_CANTCREAT
-    except (ValueError, ParameterException, NameValidationException) as exc:
-        _log_error(f"bad parameter: {exc}")
-        code = EXIT_USAGE
-    finally:
-        if node is not None:
-            try:
-                if code == 0:
-                    node.take_remaining()
-                summary = node.close()
-            except OSError as exc:
-                summary = f"closing the bag failed: {exc}"
-                code = code or EXIT_IOERR
-            if code == EXIT_IOERR:
-                summary = (
-                    f"stopped; {node.output} is incomplete, `nao-gpdm bag recover "
-                    f"{node.output}` completes it with every message flushed before the error"
-                )
-            node.destroy_node()
-            # Logged once the node is gone, so rcl does not try its dead rosout publisher.
-            logger = rclpy.logging.get_logger("recorder")
-            (logger.error if code else logger.info)(summary)
-        rclpy.try_shutdown()
-    return code
+    return run_node("recorder", RecorderNode, args, EXITS, finish=RecorderNode.finish)
 
 
 if __name__ == "__main__":

@@ -43,16 +43,13 @@ the node with exit code 0; a bad parameter exits 64 (EX_USAGE).
 
 from __future__ import annotations
 
-import os
 import sys
 import time
 from collections.abc import Sequence
 from typing import Any
 
-import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.exceptions import NameValidationException, ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -61,9 +58,12 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from nao_gpdm.joints import BODY_JOINT_NAMES
+from nao_gpdm.nodes._main import EXIT_USAGE, PARAMETER_ERRORS, ExitOn, Phase, run_node
+from nao_gpdm.ros_params import NodeParameterError
 from nao_gpdm.servo import DEFAULT_TIME_CONSTANT_S, ENCODER_STEP_RAD, CommandError, ServoModel
 
-EXIT_USAGE = os.EX_USAGE
+# Only building the node reads parameters: an error while running is a bug, not one.
+EXITS = (ExitOn(PARAMETER_ERRORS, EXIT_USAGE, "bad parameter", Phase.STARTING),)
 
 # How often a repeated problem of one kind is logged again (with a count).
 REPEAT_LOG_PERIOD_S = 5.0
@@ -144,7 +144,7 @@ class SimNode(Node):
 
         self.rate_hz = float(self.get_parameter("rate_hz").value)
         if not 0 < self.rate_hz <= 10_000:
-            raise ValueError(f"rate_hz must be in (0, 10000], got {self.rate_hz}")
+            raise NodeParameterError("rate_hz", f"must be in (0, 10000], got {self.rate_hz}")
         joint_names = [str(name) for name in self.get_parameter("joint_names").value]
         try:
             initial = self.get_parameter("initial_positions").value
@@ -193,7 +193,7 @@ class SimNode(Node):
         value = str(self.get_parameter(parameter).value).strip()
         if not value:
             if required:
-                raise ValueError(f"{parameter} is empty: name the topic")
+                raise NodeParameterError(parameter, "is empty: name the topic")
             return ""
         # rclpy's own check, so a bad name is a NameValidationException (exit 64).
         validate_topic_name(value)
@@ -276,28 +276,7 @@ class SimNode(Node):
 
 
 def main(args: Sequence[str] | None = None) -> int:
-    rclpy.init(args=args)
-    node: SimNode | None = None
-    code = 0
-    try:
-        try:
-            node = SimNode()
-        except (ValueError, ParameterException, NameValidationException) as exc:
-            # Only construction reads parameters: an error while running is not one.
-            rclpy.logging.get_logger("sim").error(f"bad parameter: {exc}")
-            code = EXIT_USAGE
-        else:
-            rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            summary = node.summary()
-            node.destroy_node()
-            # Logged once the node is gone, so rcl does not try its dead rosout publisher.
-            rclpy.logging.get_logger("sim").info(summary)
-        rclpy.try_shutdown()
-    return code
+    return run_node("sim", SimNode, args, EXITS)
 
 
 if __name__ == "__main__":

@@ -49,10 +49,7 @@ when the output cannot be written; 130 after SIGINT or SIGTERM, with nothing wri
 from __future__ import annotations
 
 import logging
-import os
-import signal
 import sys
-import threading
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -62,31 +59,44 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.duration import Duration
 from rclpy.exceptions import NameValidationException, ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
 
+from nao_gpdm.datasets import BagNotFoundError, NotABagError, load_training_data
 from nao_gpdm.joints import DEFAULT_JOINT_NAMES
+from nao_gpdm.nodes._main import (
+    EXIT_CANTCREAT,
+    EXIT_DATAERR,
+    EXIT_INTERRUPTED,
+    EXIT_NOINPUT,
+    EXIT_USAGE,
+    ExitOn,
+    Phase,
+    run_node,
+)
+from nao_gpdm.reporting import format_duration
+from nao_gpdm.ros_params import NodeParameterError
 from nao_gpdm.training import (
-    BagNotFoundError,
-    NotABagError,
     TrainingConfig,
     TrainingConfigError,
     TrainingProgress,
-    TrainingReport,
-    format_duration,
-    load_training_data,
     parse_reduction_params,
     train,
-    write_training_report,
 )
+from nao_gpdm.training_report import TrainingReport, write_training_report
 
-EXIT_USAGE = os.EX_USAGE
-EXIT_DATAERR = os.EX_DATAERR
-EXIT_NOINPUT = os.EX_NOINPUT
-EXIT_CANTCREAT = os.EX_CANTCREAT
-EXIT_INTERRUPTED = 128 + signal.SIGINT
+# A ValueError while the parameters are read is a bad parameter; once training, bad data.
+EXITS = (
+    ExitOn(
+        (TrainingConfigError, NodeParameterError, ParameterException, NameValidationException),
+        EXIT_USAGE,
+        "bad parameter",
+    ),
+    ExitOn((BagNotFoundError, NotABagError), EXIT_NOINPUT, "cannot read the input"),
+    ExitOn((ValueError,), EXIT_USAGE, "bad parameter", Phase.STARTING),
+    ExitOn((ValueError,), EXIT_DATAERR, "cannot train", Phase.RUNNING),
+    ExitOn((OSError,), EXIT_CANTCREAT, "cannot write the model"),
+)
 
 DIAGNOSTICS_TOPIC = "/diagnostics"
 _ACK_TIMEOUT = Duration(seconds=5)
@@ -138,17 +148,27 @@ class TrainerNode(Node):
 
         self.bags = string_array("bags")
         if not self.bags:
-            raise ValueError("bags is empty: name at least one bag (or directory of bags)")
+            raise NodeParameterError(
+                "bags", "is empty: name at least one bag (or directory of bags)"
+            )
         self.output = str(value("output")).strip()
         if not self.output:
-            raise ValueError("output is empty: name the model file to write (.npz)")
+            raise NodeParameterError("output", "is empty: name the model file to write (.npz)")
         if not self.output.endswith(".npz"):
-            raise ValueError(f"output: the model file must end in .npz, got {self.output!r}")
+            raise NodeParameterError(
+                "output", f"must name a model file ending in .npz, got {self.output!r}"
+            )
         joint_names = string_array("joint_names")
         self.wait_for_subscribers = int(value("wait_for_subscribers"))
         self.wait_timeout = float(value("wait_for_subscribers_timeout"))
-        if self.wait_for_subscribers < 0 or not self.wait_timeout >= 0:
-            raise ValueError("wait_for_subscribers and its timeout must be >= 0")
+        if self.wait_for_subscribers < 0:
+            raise NodeParameterError(
+                "wait_for_subscribers", f"must be >= 0, got {self.wait_for_subscribers}"
+            )
+        if not self.wait_timeout >= 0:
+            raise NodeParameterError(
+                "wait_for_subscribers_timeout", f"must be >= 0, got {self.wait_timeout}"
+            )
         self.config = TrainingConfig(
             topic=value("topic"),
             joint_names=() if joint_names == ["all"] else tuple(joint_names),
@@ -200,6 +220,19 @@ class TrainerNode(Node):
         """Give reliable subscribers the statuses before the process ends."""
         if self.context.ok():
             self.diagnostics.wait_for_all_acked(_ACK_TIMEOUT)
+
+    def finish(self, code: int, failure: str) -> tuple[int, str]:
+        """On the way out: a failure is the last status (level ERROR), and every status
+        reaches the reliable subscribers; the exit code stays, no summary line."""
+        try:
+            if failure:
+                self.publish_status(DiagnosticStatus.ERROR, failure, {"exit_code": code})
+            self.flush()
+        except KeyboardInterrupt:
+            pass
+        except Exception as exc:  # noqa: BLE001 - best effort on the way out
+            rclpy.logging.get_logger("trainer").error(f"could not publish the last status: {exc}")
+        return code, ""
 
     # -- the job ------------------------------------------------------------------------------
     def _wait_for_subscribers(self) -> None:
@@ -257,79 +290,22 @@ class TrainerNode(Node):
         return report
 
 
-def _spin(executor: SingleThreadedExecutor) -> None:
-    try:
-        executor.spin()
-    except (ExternalShutdownException, KeyboardInterrupt):
-        pass
-
-
-def _log(text: str, error: bool = False) -> None:
-    logger = rclpy.logging.get_logger("trainer")
-    (logger.error if error else logger.info)(text)
-
-
 def main(args: Sequence[str] | None = None) -> int:
-    # SIGINT/SIGTERM raise KeyboardInterrupt in this (the training) thread, so a fit
-    # stops at once instead of after its current outer iteration.
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    # Explicitly, as a shell starting a background job ignores SIGINT for it.
-    previous = {
-        sig: signal.signal(sig, signal.default_int_handler)
-        for sig in (signal.SIGINT, signal.SIGTERM)
-    }
     logging.basicConfig(level=logging.INFO, format="[%(levelname)s] [%(name)s]: %(message)s")
     # The node logs each iteration itself.
     logging.getLogger("nao_gpdm.gpdm").setLevel(logging.WARNING)
-    node: TrainerNode | None = None
-    executor: SingleThreadedExecutor | None = None
-    spinner: threading.Thread | None = None
-    code = 0
-    failure = ""
-    try:
-        node = TrainerNode()
-        # Spinning beside the fit keeps the parameter and graph services answering.
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        spinner = threading.Thread(target=_spin, args=(executor,), daemon=True)
-        spinner.start()
-        node.run()
-    except KeyboardInterrupt:
-        _log("interrupted: no model written", error=True)
-        code = EXIT_INTERRUPTED
-    except (TrainingConfigError, ParameterException, NameValidationException) as exc:
-        code, failure = EXIT_USAGE, f"bad parameter: {exc}"
-    except (BagNotFoundError, NotABagError) as exc:
-        code, failure = EXIT_NOINPUT, f"cannot read the input: {exc}"
-    except ValueError as exc:
-        if node is None:  # raised while checking the parameters
-            code, failure = EXIT_USAGE, f"bad parameter: {exc}"
-        else:
-            code, failure = EXIT_DATAERR, f"cannot train: {exc}"
-    except OSError as exc:
-        code, failure = EXIT_CANTCREAT, f"cannot write the model: {exc}"
-    finally:
-        if failure:
-            _log(failure, error=True)
-        if node is not None:
-            try:
-                if failure:
-                    node.publish_status(DiagnosticStatus.ERROR, failure, {"exit_code": code})
-                node.flush()
-            except KeyboardInterrupt:
-                pass
-            except Exception as exc:  # noqa: BLE001 - best effort on the way out
-                _log(f"could not publish the last status: {exc}", error=True)
-        if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
-        if spinner is not None:
-            spinner.join(timeout=2.0)
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-    return code
+    # The fit runs beside the spinning node; SIGINT/SIGTERM stop it at once, not after
+    # its current outer iteration.
+    return run_node(
+        "trainer",
+        TrainerNode,
+        args,
+        EXITS,
+        job=TrainerNode.run,
+        finish=TrainerNode.finish,
+        interrupted=(EXIT_INTERRUPTED, "interrupted: no model written"),
+        interrupt_job=True,
+    )
 
 
 if __name__ == "__main__":

@@ -19,7 +19,6 @@ pytest.importorskip("rclpy")
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from ros_helpers import REPO_ROOT, next_domain_id, node_command, ros_process  # noqa: E402
 
-from nao_gpdm.commands.record import ensure_nodes_package  # noqa: E402
 from nao_gpdm.pipeline import INPUT_TOPIC  # noqa: E402
 from nao_gpdm.shipped import shipped_bags  # noqa: E402
 
@@ -41,7 +40,6 @@ def _declared(node: str, tmp_path: Path) -> dict:
     import rclpy
     from rclpy.parameter import Parameter
 
-    ensure_nodes_package()
     module = importlib.import_module(f"nao_gpdm.nodes.{node}")
     cls = next(
         value

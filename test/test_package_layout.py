@@ -5,7 +5,9 @@ ament_python package (``egg_info --egg-base <build> build --build-base <build>/b
 install --prefix <install> --record <build>/install.log
 --single-version-externally-managed``, run in the source directory with the install's
 site-packages on PYTHONPATH), on a copy of the sources in a temporary directory, and then
-look at the result the way ``ros2 run`` and the ament index would.
+look at the result the way ``ros2 run`` and the ament index would. They need no colcon:
+on a ROS machine it is the system's setuptools that runs setup.py. test_colcon.py runs the
+real ``colcon build`` and ``colcon build --symlink-install``.
 """
 
 from __future__ import annotations
@@ -192,6 +194,14 @@ def test_nodes_directory_is_installed_as_the_nodes_subpackage(colcon_install: In
         assert Path(imported).is_relative_to(colcon_install.site_packages), imported
 
 
+def test_nodes_subpackage_is_the_top_level_nodes_directory() -> None:
+    # A relative symlink, so that every install route (setup.py build, develop, pip's
+    # editable finder) sees an ordinary subpackage without a package_dir mapping.
+    link = REPO_ROOT / PACKAGE / "nodes"
+    assert link.is_symlink() and os.readlink(link) == "../nodes"
+    assert link.resolve() == (REPO_ROOT / "nodes").resolve()
+
+
 def _installed_console_scripts(install: Install) -> dict[str, str]:
     (dist,) = importlib.metadata.distributions(name=PACKAGE, path=[str(install.site_packages)])
     return {ep.name: ep.value for ep in dist.entry_points.select(group="console_scripts")}
@@ -270,44 +280,3 @@ def test_pip_install_puts_executables_in_the_environment_bin() -> None:
         assert script.is_file() and os.access(script, os.X_OK), f"{script} missing"
         # setup.cfg's colcon directories must not capture pip's scripts.
         assert not (Path(sys.prefix) / "lib" / PACKAGE / name).exists()
-
-
-@pytest.mark.xfail(
-    strict=True,
-    reason=(
-        "colcon build --symlink-install: `setup.py develop` cannot map the top-level nodes/ "
-        "to nao_gpdm.nodes (nested package_dir), and colcon symlinks top-level packages only"
-    ),
-)
-def test_colcon_symlink_install() -> None:
-    with tempfile.TemporaryDirectory(prefix="nao_gpdm_colcon_develop_") as tmp:
-        install = _workspace(Path(tmp))
-        _copy_sources(install.source)
-        # What colcon symlinks into the build space for this setup.py: setup.py, setup.cfg,
-        # the packages without a dot in their name, and the data_files sources.
-        for item in ("setup.py", "setup.cfg", PACKAGE, "package.xml", f"resource/{PACKAGE}"):
-            link = install.build / item
-            link.parent.mkdir(parents=True, exist_ok=True)
-            link.symlink_to(install.source / item)
-        cmd = [
-            sys.executable,
-            "setup.py",
-            "develop",
-            "--prefix",
-            str(install.prefix),
-            "--editable",
-            "--build-directory",
-            str(install.build / "build"),
-            "--no-deps",
-            "install_data",
-            "--install-dir",
-            str(install.prefix),
-        ]
-        done = _run(cmd, install.build, install.site_packages)
-        assert done.returncode == 0, f"{done.stdout}\n{done.stderr}"
-        for name in EXECUTABLES:
-            assert (install.prefix / "lib" / PACKAGE / name).is_file()
-        # colcon prepends the build space to PYTHONPATH for a symlink install.
-        probe = [sys.executable, "-c", "import nao_gpdm.nodes"]
-        done = _run(probe, Path(tmp), install.site_packages, install.build)
-        assert done.returncode == 0, done.stderr

@@ -260,18 +260,6 @@ def test_bad_parameters_are_clear_errors(
     assert message in player.output
 
 
-def test_parse_remappings() -> None:
-    from nao_gpdm.commands.record import ensure_nodes_package
-
-    ensure_nodes_package()
-    from nao_gpdm.nodes._ros_common import parse_remappings
-
-    assert parse_remappings(["/a:=/b", " c := d "]) == {"/a": "/b", "c": "d"}
-    for bad in (["/a"], ["/a:="], [":=/b"], ["/a:=/b", "/a:=/c"]):
-        with pytest.raises(ValueError, match="remap"):
-            parse_remappings(bad)
-
-
 def test_cli_play_passes_parameters_to_the_node(tmp_path: Path) -> None:
     # A rate of 0 passes the CLI and reaches the node, which refuses it: the
     # wrapper hands its options over as ROS parameters.

@@ -397,9 +397,9 @@ def test_cli_record_refuses_an_existing_bag(tmp_path: Path) -> None:
 
 @pytest.fixture(scope="module")
 def ros_common() -> Any:
-    from nao_gpdm.commands.record import import_node_module
+    from nao_gpdm.nodes import _ros_common
 
-    return import_node_module("_ros_common")
+    return _ros_common
 
 
 INFINITE = {"sec": 9223372036, "nsec": 854775807}

@@ -196,9 +196,6 @@ def test_params_file_starts_and_publishes_quantised_states_at_100_hz(sim_run) ->
 def test_params_file_lists_every_parameter_with_its_default(loopback: None) -> None:
     import rclpy
 
-    from nao_gpdm.commands.record import ensure_nodes_package
-
-    ensure_nodes_package()
     from nao_gpdm.nodes.sim import SimNode
 
     listed = yaml.safe_load(SIM_YAML.read_text())["sim"]["ros__parameters"]

@@ -12,11 +12,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from nao_gpdm.exceptions import ModelMismatchError, ParameterError
 from nao_gpdm.gpdm import GPDM
 from nao_gpdm.joints import DEFAULT_JOINT_NAMES, limits_arrays
 from nao_gpdm.model_io import load_model, save_model
 from nao_gpdm.online import LatentFilter
-from nao_gpdm.streaming import Prediction, Rejection, RejectReason, StreamPredictor
+from nao_gpdm.streaming import (
+    Prediction,
+    PredictorSettings,
+    Rejection,
+    RejectReason,
+    StreamPredictor,
+)
 
 NAMES = list(DEFAULT_JOINT_NAMES)
 STEP_S = 0.01
@@ -35,9 +42,14 @@ def held_out(tiny_walk: np.ndarray) -> np.ndarray:
     return tiny_walk[200:260]
 
 
-def _stream(model: GPDM, **options: object) -> StreamPredictor:
+def _settings(**options: object) -> PredictorSettings:
     options.setdefault("horizon", HORIZON)
-    return StreamPredictor(model, step_s=STEP_S, **options)
+    options.setdefault("rate_hz", 1 / STEP_S)
+    return PredictorSettings(**options)
+
+
+def _stream(model: GPDM, **options: object) -> StreamPredictor:
+    return StreamPredictor(model, _settings(**options))
 
 
 def _prediction(result: Prediction | Rejection) -> Prediction:
@@ -276,20 +288,82 @@ def test_generate_is_the_models_rollout_clamped(model: GPDM) -> None:
 
 def test_constructor_errors_say_what_to_fix(model: GPDM, tiny_walk: np.ndarray) -> None:
     nameless = GPDM(n_outer=1, n_inner=2).fit(tiny_walk[:60])
-    with pytest.raises(ValueError, match="no joint names; fit it with joint_names"):
-        StreamPredictor(nameless, step_s=STEP_S)
+    with pytest.raises(ModelMismatchError, match="no joint names; fit it with joint_names"):
+        StreamPredictor(nameless, _settings())
     foreign = GPDM(n_outer=1, n_inner=2).fit(tiny_walk[:60], [f"joint{i}" for i in range(23)])
-    with pytest.raises(ValueError, match=r"joint0.*not NAO joints.*clamp off"):
-        StreamPredictor(foreign, step_s=STEP_S)
-    assert StreamPredictor(foreign, step_s=STEP_S, clamp=False).joint_names[0] == "joint0"
-    for bad in (0.0, -0.01, float("nan"), float("inf")):
-        with pytest.raises(ValueError, match="step_s must be positive"):
-            StreamPredictor(model, step_s=bad)
-    for bad in (0.0, -1.0, float("nan")):
-        with pytest.raises(ValueError, match="reset_gap_s must be positive"):
-            StreamPredictor(model, step_s=STEP_S, reset_gap_s=bad)
-    with pytest.raises(ValueError, match="horizon"):
-        StreamPredictor(model, step_s=STEP_S, horizon=0)
+    with pytest.raises(ModelMismatchError, match=r"joint0.*not NAO joints.*clamp off"):
+        StreamPredictor(foreign, _settings())
+    assert StreamPredictor(foreign, _settings(clamp=False)).joint_names[0] == "joint0"
+    # The rate: given, or the model file's; a model without one needs it given.
+    assert StreamPredictor(model, _settings(rate_hz=0.0)).step_ns == STEP_NS
+    with pytest.raises(ParameterError, match="rate_hz is 0.*set rate_hz") as raised:
+        StreamPredictor(foreign, _settings(rate_hz=0.0, clamp=False))
+    assert raised.value.field == "rate_hz"
+    with pytest.raises(ParameterError, match="start_latent must be 3 finite numbers"):
+        StreamPredictor(model, _settings(mode="generate", start_latent=(1.0, 2.0)))
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("mode", "bogus", "mode must be one of filter, generate"),
+        ("horizon", 0, "horizon must be >= 1, got 0"),
+        ("rate_hz", -0.01, "rate_hz must be >= 0"),
+        ("rate_hz", float("nan"), "rate_hz must be a finite real number"),
+        ("rate_hz", float("inf"), "rate_hz must be a finite real number"),
+        ("reset_gap_s", 0.0, "reset_gap_s must be positive"),
+        ("reset_gap_s", -1.0, "reset_gap_s must be positive"),
+        ("reset_gap_s", float("nan"), "reset_gap_s must be positive"),
+        ("clamp", 1, "clamp must be true or false"),
+        ("min_observed", -1, "min_observed must be >= 0"),
+        ("start_latent", (0.0, float("nan")), "start_latent must be finite numbers"),
+        ("generate_steps", -1, "generate_steps must be >= 0, got -1"),
+        ("wait_for_subscribers", -1, "wait_for_subscribers must be >= 0, got -1"),
+        ("input_reliability", "sometimes", "input_reliability must be one of reliable"),
+        ("qos_depth", 0, "qos_depth must be >= 1, got 0"),
+        ("markers_period_s", -1.0, "markers_period_s must be >= 0"),
+        ("diagnostics_period_s", -1.0, "diagnostics_period_s must be >= 0"),
+    ],
+)
+def test_settings_name_the_parameter_to_fix(field: str, value: object, message: str) -> None:
+    with pytest.raises(ParameterError, match=message) as raised:
+        PredictorSettings(**{field: value})
+    assert raised.value.field == field
+
+
+def test_settings_are_frozen_plain_values() -> None:
+    settings = PredictorSettings(rate_hz=np.float64(50.0), start_latent=[1, 2, 3])
+    assert settings.rate_hz == 50.0 and type(settings.rate_hz) is float
+    assert settings.start_latent == (1.0, 2.0, 3.0)
+    with pytest.raises(AttributeError):
+        settings.horizon = 3  # type: ignore[misc]
+
+
+def test_min_observed_reaches_the_filter(model: GPDM, held_out: np.ndarray) -> None:
+    assert _stream(model).filter.min_observed == 12  # the filter's default: half of 23
+    stream = _stream(model, min_observed=20)
+    assert stream.filter.min_observed == 20
+    rejected = _rejection(stream.process(NAMES[:19], held_out[0][:19], T0))
+    assert rejected.reason is RejectReason.TOO_FEW_JOINTS
+    assert "at least 20 are needed" in rejected.detail
+
+
+def test_generate_next_steps_the_rollout_and_stops(model: GPDM) -> None:
+    lower, upper, _ = limits_arrays(NAMES)
+    start = model.latent_[5]
+    stream = _stream(model, mode="generate", start_latent=tuple(start), generate_steps=4)
+    np.testing.assert_array_equal(stream.latent_, start)
+    steps = [stream.generate_next() for _ in range(6)]
+    assert steps[4:] == [None, None] and stream.generated == 4
+    expected = model.rollout(start, 4)
+    for i, (latent, pose) in enumerate(steps[:4]):
+        np.testing.assert_allclose(latent, expected[i + 1], rtol=0, atol=1e-12)
+        expected_pose = np.clip(model.latent_to_pose(expected[i + 1][None, :])[0], lower, upper)
+        np.testing.assert_allclose(pose, expected_pose, rtol=0, atol=1e-9)
+    # The default start is the first training latent; 0 steps means forever.
+    forever = _stream(model, mode="generate")
+    np.testing.assert_array_equal(forever.latent_, model.latent_[0])
+    assert all(forever.generate_next() is not None for _ in range(10))
 
 
 def test_model_file_round_trip_keeps_the_joint_names(model: GPDM, tmp_path: Path) -> None:

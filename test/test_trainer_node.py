@@ -144,9 +144,6 @@ def test_params_file_holds_every_parameter_at_its_default(tmp_path):
     import rclpy
     from rclpy.parameter import Parameter
 
-    from nao_gpdm.commands.record import ensure_nodes_package
-
-    ensure_nodes_package()
     from nao_gpdm.nodes.trainer import TrainerNode
 
     shipped = yaml.safe_load(PARAMS_FILE.read_text())["trainer"]["ros__parameters"]

@@ -13,15 +13,12 @@ from typing import Any
 
 import yaml
 
-from nao_gpdm.bag.qos import QosError, qos_profiles_from_yaml, qos_profiles_to_metadata
+from nao_gpdm.bag.errors import MetadataError, QosError
+from nao_gpdm.bag.qos import qos_profiles_from_yaml, qos_profiles_to_metadata
 
 METADATA_FILENAME = "metadata.yaml"
 METADATA_VERSION = 9
 ROS_DISTRO = "jazzy"
-
-
-class MetadataError(ValueError):
-    """A ``metadata.yaml`` that is missing, unparsable or lacks a required key."""
 
 
 @dataclass

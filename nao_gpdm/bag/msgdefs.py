@@ -27,6 +27,8 @@ from functools import lru_cache
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
+from nao_gpdm.bag.errors import MessageTypeError
+
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
 
@@ -42,10 +44,6 @@ _PRIMITIVES = frozenset(
 _NAME = r"[a-zA-Z][a-zA-Z0-9_]*"
 _TYPE_NAME = re.compile(rf"^({_NAME})/(?:({_NAME})/)?({_NAME})$")
 _MAX_DEPTH = 50
-
-
-class MessageTypeError(ValueError):
-    """A message type name that is malformed or that no definition source knows."""
 
 
 @dataclass(frozen=True)

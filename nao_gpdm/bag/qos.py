@@ -18,6 +18,8 @@ from typing import Any
 
 import yaml
 
+from nao_gpdm.bag.errors import QosError
+
 QOS_KEYS: tuple[str, ...] = (
     "history",
     "depth",
@@ -74,10 +76,6 @@ _DEFAULTS: dict[str, Any] = {
     "liveliness_lease_duration": {"sec": 0, "nsec": 0},
     "avoid_ros_namespace_conventions": False,
 }
-
-
-class QosError(ValueError):
-    """A QoS profile that cannot be understood; the message names the field."""
 
 
 def _policy(key: str, value: Any) -> str:

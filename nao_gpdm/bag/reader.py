@@ -20,26 +20,18 @@ from mcap.exceptions import McapError
 from mcap.reader import McapReader, make_reader
 from mcap.summary import Summary
 
+from nao_gpdm.bag.errors import BagReadError, IncompleteBagError, MetadataError, QosError
 from nao_gpdm.bag.metadata import (
     METADATA_FILENAME,
     BagMetadata,
     FileMetadata,
-    MetadataError,
     TopicMetadata,
     read_metadata,
     summarize_files,
 )
-from nao_gpdm.bag.qos import QosError, qos_profiles_from_yaml
+from nao_gpdm.bag.qos import qos_profiles_from_yaml
 
 _INDEX = re.compile(r"_(\d+)\.mcap$")
-
-
-class BagReadError(ValueError):
-    """A bag that cannot be read: not a bag, corrupt, or unreadable."""
-
-
-class IncompleteBagError(BagReadError):
-    """An MCAP file without summary/footer, as a killed recorder leaves it."""
 
 
 class BagMessage(NamedTuple):

@@ -43,6 +43,7 @@ from typing import Any
 
 from mcap.writer import CompressionType, IndexType, Writer
 
+from nao_gpdm.bag.errors import BagExistsError, BagWriteError
 from nao_gpdm.bag.metadata import (
     ROS_DISTRO,
     BagMetadata,
@@ -66,14 +67,6 @@ _COMPRESSION = {
 # Opcode (1) + record length (8) + channel id (2) + sequence (4) + two times (8 each).
 _MESSAGE_OVERHEAD = 31
 _NEVER = 1 << 62  # a chunk size the mcap writer never reaches: chunks are closed here
-
-
-class BagExistsError(FileExistsError):
-    """The bag directory exists already; bags are never overwritten."""
-
-
-class BagWriteError(OSError):
-    """The bag cannot be created or written (permissions, disk full, closed writer)."""
 
 
 @dataclass

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from nao_gpdm.commands.record import import_node_module, ros_argv
+from nao_gpdm.ros_params import ros_args
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -44,7 +44,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    player = import_node_module("player")
+    from nao_gpdm.nodes import player
+
     parameters = {
         "bags": list(args.bags),
         "rate": float(args.rate),
@@ -60,4 +61,4 @@ def run(args: argparse.Namespace) -> int:
         parameters["topics"] = list(args.topics)
     if args.remap:
         parameters["remap"] = list(args.remap)
-    return int(player.main(ros_argv("nao-gpdm play", parameters)))
+    return player.main(["nao-gpdm play", *ros_args(**parameters)])

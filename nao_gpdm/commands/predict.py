@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from nao_gpdm.commands.record import import_node_module, yaml_parameter
+from nao_gpdm.ros_params import yaml_parameter
 
 # Option dest -> node parameter. Only options given on the command line are passed,
 # so a --params-file's values are not overridden by this command's defaults.
@@ -113,5 +113,6 @@ def predictor_argv(args: argparse.Namespace) -> list[str]:
 
 
 def run(args: argparse.Namespace) -> int:
-    predictor = import_node_module("predictor")
-    return int(predictor.main(predictor_argv(args)))
+    from nao_gpdm.nodes import predictor
+
+    return predictor.main(predictor_argv(args))
