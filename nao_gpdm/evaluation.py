@@ -53,8 +53,9 @@ def evaluate(
     latent = model.latent_
     restored = model.reconstruct()
     recon = metrics.reconstruction_errors(train, restored)
-    start = latent[-1]
-    rollout = model.latent_to_pose(model.rollout(start, rollout_steps))
+    start = latent[-model.posterior_.dynamics_order :]
+    rollout_latent = model.rollout(start, rollout_steps)
+    rollout = model.latent_to_pose(rollout_latent)
     report: dict[str, Any] = {
         "latent": {
             "smoothness": _safe(metrics.smoothness, latent),
@@ -68,7 +69,12 @@ def evaluate(
         },
         "rollout": {
             key: (bool(v) if isinstance(v, bool | np.bool_) else float(v))
-            for key, v in metrics.rollout_report(rollout[len(rollout) // 2 :], train).items()
+            for key, v in metrics.rollout_report(
+                rollout[len(rollout) // 2 :],
+                train,
+                rollout_latent=rollout_latent[len(rollout) // 2 :],
+                data_latent=latent,
+            ).items()
         },
         "training": {
             "frames": int(train.shape[0]),

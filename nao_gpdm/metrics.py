@@ -335,6 +335,9 @@ def rollout_report(
     stability_tolerance: float = 0.25,
     bound_factor: float = 1.0,
     moving_fraction: float = 0.05,
+    rollout_latent: ArrayLike | None = None,
+    data_latent: ArrayLike | None = None,
+    latent_bound_factor: float = 0.5,
 ) -> dict[str, float | bool]:
     """Does a mean rollout settle into the data's cycle? (METHOD.md section 4)
 
@@ -349,6 +352,13 @@ def rollout_report(
     - ``bounded``: the whole rollout is finite and every joint stays within
       ``bound_factor`` x its data range (floored at the moving threshold) beyond
       the data's min/max.
+    - with ``rollout_latent`` and ``data_latent`` (the rollout's latent points and the
+      training latent): ``latent_range_ratio``, the largest ratio over latent
+      dimensions of the rollout's extent to the training latent's; and the rollout
+      is not ``bounded`` when any latent point leaves the training latent's box
+      widened by ``latent_bound_factor`` x its extent on each side. A latent that
+      has run off restores to the mean pose (the kernels vanish there), so its
+      poses alone would look bounded and still.
     - ``settles``: bounded, the last half is periodic, ``amplitude_ratio >=
       min_amplitude_ratio``, and it neither decays nor grows: the amplitude of its
       last quarter is within ``stability_tolerance`` (relative) of the third quarter's.
@@ -382,12 +392,26 @@ def rollout_report(
             "data_period": data_period,
             "period_ratio": nan,
             "amplitude_ratio": nan,
+            "latent_range_ratio": nan,
         }
 
     scale = np.maximum(data_range, moving_fraction * data_range.max())
     low = data.min(axis=0) - bound_factor * scale
     high = data.max(axis=0) + bound_factor * scale
     bounded = bool(np.all((rollout >= low) & (rollout <= high)))
+    latent_range_ratio = nan
+    if rollout_latent is not None and data_latent is not None:
+        path = _as_matrix(rollout_latent, "rollout_latent")
+        train = _as_matrix(data_latent, "data_latent")
+        if path.shape[1] != train.shape[1]:
+            raise ValueError(
+                f"rollout_latent has {path.shape[1]} dimensions, data_latent {train.shape[1]}"
+            )
+        extent = np.maximum(_ranges(train), STATIC_RANGE)
+        latent_range_ratio = float(np.max(_ranges(path) / extent))
+        margin = latent_bound_factor * extent
+        inside = (path >= train.min(axis=0) - margin) & (path <= train.max(axis=0) + margin)
+        bounded = bounded and bool(np.all(inside))
 
     half = len(rollout) // 2
     tail = rollout[half:]
@@ -407,4 +431,5 @@ def rollout_report(
         "data_period": data_period,
         "period_ratio": period / data_period,
         "amplitude_ratio": amplitude_ratio,
+        "latent_range_ratio": latent_range_ratio,
     }

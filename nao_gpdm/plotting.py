@@ -279,3 +279,50 @@ def plot_objective(history: ArrayLike, path: PathLike, title: str = "") -> Path:
         ax.set_title(title)
     figure.tight_layout()
     return _save(figure, path)
+
+
+#: Line styles of the prediction figure: the model stands out, the baselines recede.
+_PREDICTOR_STYLES = {
+    "model": {"color": "black", "linewidth": 2.2, "marker": "o", "label": "model"},
+    "last_pose": {"color": "tab:gray", "linestyle": "--", "label": "last pose"},
+    "constant_velocity": {"color": "tab:orange", "linestyle": "--", "label": "constant velocity"},
+    "ar": {"color": "tab:green", "linestyle": "--", "label": "joint-space AR(p)"},
+    "pca3_ar1": {"color": "tab:purple", "linestyle": ":", "label": "PCA-3 AR(1)"},
+}
+
+
+def plot_prediction_errors(
+    horizons: Mapping[Any, Mapping[str, Any]], path: PathLike, title: str = ""
+) -> Path:
+    """Held-out RMSE against the horizon, the model and each simple predictor
+    (:func:`nao_gpdm.evaluation.held_out_prediction`'s ``horizons``); 640 x 480 px.
+
+    Raises:
+        ValueError: no horizon with a finite model error.
+    """
+    steps = sorted(int(k) for k in horizons)
+    rows = {int(k): row for k, row in horizons.items()}
+
+    def finite(value: Any) -> bool:
+        return value is not None and np.isfinite(float(value))
+
+    if not any(finite(rows[k].get("model")) for k in steps):
+        raise ValueError("no horizon has a finite model error to plot")
+    figure = _new_figure(6.4, 4.8)
+    ax = figure.add_subplot()
+    for name, style in _PREDICTOR_STYLES.items():
+        points = [(k, float(rows[k][name])) for k in steps if finite(rows[k].get(name))]
+        if points:
+            ks, values = zip(*points)
+            ax.plot(ks, values, **style)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xticks(steps, [str(k) for k in steps])
+    ax.set_xlabel("steps ahead")
+    ax.set_ylabel("held-out RMSE (rad)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize="small")
+    if title:
+        ax.set_title(title)
+    figure.tight_layout()
+    return _save(figure, path)

@@ -79,6 +79,9 @@ def evaluate_training(model: GPDM, data: TrainingData, k: int = PREDICTION_K) ->
                     pooled[key] = _pooled_rmse(
                         [(p[key], p["test_frames"] - steps) for p in by_source]
                     )
+            pooled["horizons"] = _pooled_horizons(by_source)
+            pooled["skill_1"] = pooled["horizons"].get("1", {}).get("skill", math.nan)
+            pooled["skill_k"] = pooled["horizons"].get(str(k), {}).get("skill", math.nan)
             report["prediction"] = pooled
         report["prediction_by_source"] = by_source
     report["training"].update(
@@ -97,6 +100,32 @@ def evaluate_training(model: GPDM, data: TrainingData, k: int = PREDICTION_K) ->
     report["rate_hz"] = data.rate_hz
     report["config"] = data.config.to_dict()
     return json_ready(report)
+
+
+def _pooled_horizons(parts: list[dict[str, Any]]) -> dict[str, dict[str, float]]:
+    """Every predictor's RMSE at each horizon pooled over the inputs' held-out parts
+    (weighted by the rows each scored: its frames less the horizon and the warm-up
+    of :func:`nao_gpdm.baselines.baseline_table`), and the skill recomputed."""
+    from nao_gpdm.baselines import skill
+
+    pooled: dict[str, dict[str, float]] = {}
+    for key in parts[0]["horizons"]:
+        steps = int(key)
+        rows = [
+            (p["horizons"][key], p["test_frames"] - steps - (max(2, p["ar_order"]) - 1))
+            for p in parts
+        ]
+        rows = [(row, n) for row, n in rows if n > 0]
+        if not rows:
+            continue
+        names = [name for name in rows[0][0] if name != "skill"]
+        entry = {
+            name: _pooled_rmse([(row[name], n) for row, n in rows if math.isfinite(row[name])])
+            for name in names
+        }
+        entry["skill"] = skill(entry["model"], [v for n, v in entry.items() if n != "model"])
+        pooled[key] = entry
+    return pooled
 
 
 def training_metadata(
@@ -143,7 +172,9 @@ def write_report_files(
     Figures: ``<prefix>latent.png`` (3-D latent coloured by time, the mean rollout
     from the last point in red; only for a 3-D latent), ``<prefix>joints.png``
     (recorded vs restored key joints; ``<prefix>joints_<k>.png`` per sequence when
-    there are several), ``<prefix>objective.png``.
+    there are several), ``<prefix>objective.png`` and, with a held-out part,
+    ``<prefix>prediction.png`` (RMSE against the horizon, the model and every simple
+    predictor).
     """
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
@@ -187,6 +218,15 @@ def write_report_files(
                 title=f"{label}{kind} training objective",
             )
         )
+        horizons = metrics.get("prediction", {}).get("horizons")
+        if horizons:
+            written.append(
+                plotting.plot_prediction_errors(
+                    horizons,
+                    directory / f"{prefix}prediction.png",
+                    title=f"{label}held-out error against the simple predictors",
+                )
+            )
     except ImportError as exc:
         log.warning("figures skipped (%s); install the 'plot' extra for them", exc)
     return written
@@ -263,6 +303,13 @@ def format_report(name: str, report: dict) -> str:
             f"{num(p['kstep_rmse'], '.4f')} (last pose "
             f"{num(p['baseline_last_pose_kstep_rmse'], '.4f')})"
         )
+        horizons = p.get("horizons", {})
+        if horizons:
+            cells = ", ".join(f"{k}: {num(row.get('skill'), '.2f')}" for k, row in horizons.items())
+            lines.append(
+                "  skill (model RMSE / best of last pose, constant velocity, AR(p), PCA-3 "
+                f"AR(1); below 1 beats them all) by steps ahead: {cells}"
+            )
     ro = report["rollout"]
     lines.append(
         f"  rollout: settles {ro['settles']}, period ratio {num(ro['period_ratio'], '.3f')}, "

@@ -31,23 +31,30 @@ def test_walk_one_step_beats_last_pose_and_linear_ar(walk_report):
     assert p["kstep_rmse"] < 0.5 * p["baseline_last_pose_kstep_rmse"]
 
 
-def test_walk_rollout_is_bounded(walk_report):
-    """The mean rollout stays finite and within the training range (plus one span).
+def test_walk_rollout_report_sees_where_the_latent_goes(walk_report):
+    """The restored rollout stays finite and within the training range (plus one span),
+    and the report's ``bounded`` also asks where the *latent* went.
 
-    Whether it keeps cycling is not asserted: it depends on which MAP optimum the
-    fit reaches. With multi-threaded BLAS this fit once cycled at the gait period
-    (ratio 0.97); with one BLAS thread (the default since) it reaches objective
-    -132211 instead of -133677 and the rollout decays to a fixed point from every
-    start tried (frames 0, 125, 250, 499; I = 30 and 50; L = 5 and 10). The study
-    (``nao-gpdm study``) reports the rollout period and amplitude per configuration.
+    Whether the rollout keeps cycling is not asserted: it depends on which MAP optimum
+    the fit reaches. This fit (objective -132522) rolls out to a fixed point outside
+    the training latent (one coordinate at 5.6 against a training maximum of 2.1),
+    where every kernel vanishes and the restored pose is the mean pose: still poses
+    inside the range, a latent that ran off. The report must call that unbounded.
     """
     model, train, _, report = walk_report
-    rollout = model.latent_to_pose(model.rollout(model.latent_[-1], 1000))
+    start = model.latent_[-1]
+    latent = model.rollout(start, 1000)
+    rollout = model.latent_to_pose(latent)
     assert np.all(np.isfinite(rollout))
     lo, hi = train.min(axis=0), train.max(axis=0)
     span = hi - lo
     assert np.all(rollout >= lo - span) and np.all(rollout <= hi + span)
-    assert report["rollout"]["bounded"]
+    # the report judges the last half against the training latent's box widened by half
+    # its extent on each side (metrics.rollout_report)
+    tail, box_lo, box_hi = latent[500:], model.latent_.min(axis=0), model.latent_.max(axis=0)
+    margin = 0.5 * (box_hi - box_lo)
+    latent_inside = bool(np.all((tail >= box_lo - margin) & (tail <= box_hi + margin)))
+    assert report["rollout"]["bounded"] == latent_inside
 
 
 def test_walk_latent_is_smooth_and_restores_the_angles(walk_report):

@@ -361,6 +361,31 @@ def test_diverging_rollout_is_unbounded() -> None:
     assert np.isnan(report["period"])
 
 
+def test_a_rollout_whose_latent_runs_off_is_unbounded_however_still_its_poses() -> None:
+    """Far from the training latent the reconstruction restores the mean pose, so the
+    poses of a diverging rollout sit still inside the data's range: only the latent
+    shows the divergence."""
+    data = cycle(500, 40.0, AMPLITUDE)
+    training_latent = np.c_[np.sin(np.arange(500) / 6.4), np.cos(np.arange(500) / 6.4)]
+    mean_pose = np.tile(data.mean(axis=0), (400, 1))
+    running_off = training_latent[:400] + np.linspace(0.0, 30.0, 400)[:, None]
+    poses_only = rollout_report(mean_pose, data)
+    assert poses_only["bounded"]
+    report = rollout_report(
+        mean_pose, data, rollout_latent=running_off, data_latent=training_latent
+    )
+    assert not report["bounded"] and not report["settles"]
+    assert report["latent_range_ratio"] > 10
+    inside = rollout_report(
+        cycle(400, 40.0, AMPLITUDE),
+        data,
+        rollout_latent=training_latent[:400],
+        data_latent=training_latent,
+    )
+    assert inside["bounded"] and inside["settles"]
+    assert inside["latent_range_ratio"] == pytest.approx(1.0, abs=0.01)
+
+
 def test_rollout_report_rejects_bad_data() -> None:
     data = cycle(500, 40.0, AMPLITUDE)
     with pytest.raises(ValueError, match="joints"):

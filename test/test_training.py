@@ -405,9 +405,10 @@ def test_report_numbers_match_direct_formulas(trained):
 def test_report_figures_are_pngs_of_the_documented_size(trained):
     *_, report = trained
     names = sorted(p.name for p in report.report_dir.iterdir())
-    assert names == ["joints.png", "latent.png", "metrics.json", "objective.png"]
+    assert names == ["joints.png", "latent.png", "metrics.json", "objective.png", "prediction.png"]
     assert png_size(report.report_dir / "latent.png") == (800, 600)
     assert png_size(report.report_dir / "objective.png") == (640, 480)
+    assert png_size(report.report_dir / "prediction.png") == (640, 480)
     # Six key joints (shoulder, knee, ankle pitches) in two columns: 3 rows of 220 px.
     assert png_size(report.report_dir / "joints.png") == (1000, 660)
     assert sorted(report.files) == sorted(report.report_dir.iterdir())
@@ -503,6 +504,7 @@ def test_cli_fit_still_works_through_the_core(bags, tmp_path, capsys):
         "walk_latent.png",
         "walk_metrics.json",
         "walk_objective.png",
+        "walk_prediction.png",
     ]
     assert load_model(out).metadata_["rate_hz"] == 100.0
 
