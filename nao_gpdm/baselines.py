@@ -270,7 +270,7 @@ class RidgeARBaseline(PoseBaseline):
         if not ridges:
             raise ParameterError("ridges", "must name at least one ridge factor")
         orders = tuple(check_int("orders", p, minimum=1) for p in orders)
-        ridges = tuple(float(check_real("ridges", r, minimum=0.0)) for r in ridges)
+        ridges = tuple(float(check_real("ridges", r, minimum=0.0) or 0.0) for r in ridges)
         return orders, ridges
 
     def fit(self, sequences: ArrayLike | Sequence[ArrayLike]) -> RidgeARBaseline:
@@ -290,6 +290,7 @@ class RidgeARBaseline(PoseBaseline):
                 f"an AR({max(orders)}) needs a training sequence of at least "
                 f"{max(orders) + 1} frames, the longest has {longest}"
             )
+        self.validation_rmse_: np.ndarray | None
         if len(orders) * len(ridges) > 1:
             validation = self._validation_errors(seqs, orders, ridges)
             order, ridge = self._choose(orders, ridges, *validation)

@@ -151,6 +151,6 @@ def held_out_prediction(
         "baseline_ar1_pca3_kstep_rmse": evaluate_kstep(pca.predict_ahead, test, k),
         "skill_1": table[1]["skill"] if 1 in table else math.nan,
         "skill_k": table[int(k)]["skill"] if int(k) in table else math.nan,
-        "ar_order": int(baselines["ar"].order_),
+        "ar_order": int(getattr(baselines["ar"], "order_")),
         "horizons": {str(h): row for h, row in table.items()},
     }

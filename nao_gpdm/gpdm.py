@@ -22,6 +22,7 @@ import logging
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy.linalg import blas, lapack
@@ -38,6 +39,9 @@ from nao_gpdm.posterior import (
     first_frames,
     lagged_inputs,
 )
+
+if TYPE_CHECKING:  # the online package imports nothing of this module at run time
+    from nao_gpdm.online import FastPosterior, LatentFilter
 
 log = logging.getLogger(__name__)
 
@@ -66,7 +70,7 @@ class GPDMObjective:
     def __init__(
         self,
         poses: np.ndarray,
-        sequence_lengths: Sequence[int],
+        sequence_lengths: Sequence[int] | np.ndarray,
         latent_dim: int,
         reconstruction_kernel: ReconstructionKernel,
         dynamics_kernel: DynamicsKernel,
@@ -231,7 +235,12 @@ class GPDM(ParamsMixin):
         initial latent was given, or for a loaded model without one).
     fit_record_ : :class:`FitRecord`; ``objective_history_``, ``n_evaluations_``,
         ``fit_time_s_`` and ``optimizer_`` read from it.
+    metadata_, header_ : set by :func:`nao_gpdm.model_io.load_model` only: the model
+        file's training metadata and its whole JSON header.
     """
+
+    metadata_: dict[str, Any]
+    header_: dict[str, Any]
 
     def __init__(
         self,
@@ -308,14 +317,14 @@ class GPDM(ParamsMixin):
         joint_names: Sequence[str] | None,
         dynamics_weight: float,
         fit_record: FitRecord,
-        reduction: object | None,
+        reduction: Any,
     ) -> None:
         self.posterior_ = posterior
         self.joint_names_ = tuple(joint_names) if joint_names is not None else None
         self.dynamics_weight_ = float(dynamics_weight)
         self.fit_record_ = fit_record
         self.reduction_ = reduction
-        self._fast = None  # the online filter's arrays, built on first use
+        self._fast: FastPosterior | None = None  # the online filter's arrays, built on first use
 
     # -- fitting ----------------------------------------------------------------------
     def _check_params(self) -> None:
@@ -353,7 +362,7 @@ class GPDM(ParamsMixin):
             copy.deepcopy(dyn) if dyn is not None else DynamicsKernel(noise_floor=self.noise_floor),
         )
 
-    def _make_reduction(self):
+    def _make_reduction(self) -> Any:
         if not isinstance(self.reduction, str):
             return self.reduction
         from nao_gpdm.reduction import make_reduction
@@ -361,7 +370,7 @@ class GPDM(ParamsMixin):
         params = dict(self.reduction_params or {})
         reduction = make_reduction(self.reduction, n_components=self.n_components, **params)
         if "seed" in reduction.get_params():
-            reduction.seed = self.seed
+            reduction.set_params(seed=self.seed)
         return reduction
 
     def initial_latent(self, sequences: list[np.ndarray]) -> np.ndarray:
@@ -370,8 +379,9 @@ class GPDM(ParamsMixin):
         Sets ``reduction_`` to the fitted reduction.
         """
         stacked = np.vstack(sequences)
-        self.reduction_ = self._make_reduction()
-        latent = np.asarray(self.reduction_.fit_transform(stacked), dtype=float)
+        reduction = self._make_reduction()
+        self.reduction_ = reduction
+        latent = np.asarray(reduction.fit_transform(stacked), dtype=float)
         if latent.shape != (stacked.shape[0], self.n_components):
             raise ValueError(
                 f"reduction returned shape {latent.shape}, expected {(stacked.shape[0], self.n_components)}"
@@ -545,7 +555,7 @@ class GPDM(ParamsMixin):
             return pose[0] if single else pose
         return (pose[0], var[0]) if single else (pose, var)
 
-    def latent_filter(self, horizon: int = 10, **options):
+    def latent_filter(self, horizon: int = 10, **options: Any) -> LatentFilter:
         """A new :class:`nao_gpdm.online.LatentFilter` on this model (one per stream)."""
         from nao_gpdm.online import LatentFilter
 
@@ -666,4 +676,5 @@ class GPDM(ParamsMixin):
     def reconstruct(self) -> np.ndarray:
         """Restored training poses y(x_t) (the paper's Fig. 16)."""
         self._check_fitted()
-        return self.latent_to_pose(self.latent_)
+        pose, _ = self.posterior_.latent_to_pose(self.latent_)
+        return pose

@@ -209,7 +209,7 @@ class PolynomialKernel(PoseKernel):
         self.c = _check_real("c", c)
         if isinstance(degree, bool) or not isinstance(degree, Integral) or degree < 1:
             raise KernelParameterError("degree", f"must be an integer >= 1, got {degree!r}")
-        self.degree = int(degree)
+        self.degree: int = int(degree)
 
     @property
     def params(self) -> dict[str, Any]:

@@ -9,6 +9,7 @@ Bad input (wrong shape, NaN/inf, too few frames) raises :class:`ValueError`.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -60,6 +61,7 @@ def as_sequences(
     Raises:
         ValueError: any of these does not hold, or there is no frame at all.
     """
+    parts: list[Any]
     if isinstance(data, np.ndarray):
         parts = [data]
     elif isinstance(data, (list, tuple)) and data and all(np.ndim(p) == 2 for p in data):
@@ -198,9 +200,7 @@ def rmse(predicted: ArrayLike, truth: ArrayLike) -> float:
     return float(np.sqrt(np.mean((predicted_arr - truth_arr) ** 2)))
 
 
-def reconstruction_errors(
-    original: ArrayLike, restored: ArrayLike
-) -> dict[str, FloatArray | float]:
+def reconstruction_errors(original: ArrayLike, restored: ArrayLike) -> dict[str, Any]:
     """Restored vs. original joint angles (METHOD.md section 4, the paper's Fig. 16).
 
     Returns ``joint_rmse`` (per joint, rad), ``range_ratio`` (restored

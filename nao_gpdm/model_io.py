@@ -123,7 +123,8 @@ def save_model(
     }
     header_bytes = json.dumps(header, indent=1, allow_nan=False).encode("utf-8")
     buffer = io.BytesIO()
-    np.savez(buffer, header=np.frombuffer(header_bytes, dtype=np.uint8), **arrays)
+    members: dict[str, Any] = {"header": np.frombuffer(header_bytes, dtype=np.uint8), **arrays}
+    np.savez(buffer, **members)
     path.parent.mkdir(parents=True, exist_ok=True)
     # Write-then-rename so a crash mid-write never leaves a half model under the real name.
     tmp = path.with_name(path.name + ".tmp")

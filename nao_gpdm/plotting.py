@@ -282,7 +282,7 @@ def plot_objective(history: ArrayLike, path: PathLike, title: str = "") -> Path:
 
 
 #: Line styles of the prediction figure: the model stands out, the baselines recede.
-_PREDICTOR_STYLES = {
+_PREDICTOR_STYLES: dict[str, dict[str, Any]] = {
     "model": {"color": "black", "linewidth": 2.2, "marker": "o", "label": "model"},
     "last_pose": {"color": "tab:gray", "linestyle": "--", "label": "last pose"},
     "constant_velocity": {"color": "tab:orange", "linestyle": "--", "label": "constant velocity"},

@@ -60,7 +60,7 @@ def _symmetric_inverse(K: np.ndarray) -> np.ndarray:
 
 
 def dynamics_pairs(
-    sequence_lengths: Sequence[int], order: int = 1
+    sequence_lengths: Sequence[int] | np.ndarray, order: int = 1
 ) -> tuple[np.ndarray, np.ndarray]:
     """Row indices of the dynamics pairs inside each sequence of the stacked latent:
     ``inputs`` (P, order), column j the frame j + 1 steps back, and ``outputs`` (P,),
@@ -75,7 +75,7 @@ def dynamics_pairs(
     return inputs, outputs
 
 
-def first_frames(sequence_lengths: Sequence[int], order: int = 1) -> np.ndarray:
+def first_frames(sequence_lengths: Sequence[int] | np.ndarray, order: int = 1) -> np.ndarray:
     """The frames without a predecessor in the dynamics (the first ``order`` of each
     sequence), which get the isotropic prior N(0, I) instead."""
     starts = np.cumsum([0, *list(sequence_lengths)[:-1]])
@@ -87,8 +87,8 @@ def lagged_inputs(latent: np.ndarray, inputs: np.ndarray) -> np.ndarray:
     return latent[inputs].reshape(len(inputs), -1)
 
 
-def _frozen(array: np.ndarray, dtype: type = float) -> np.ndarray:
-    out = np.array(array, dtype=dtype, copy=True)
+def _frozen(array: np.ndarray | Sequence[int], dtype: type = float) -> np.ndarray:
+    out: np.ndarray = np.array(array, dtype=dtype, copy=True)
     out.setflags(write=False)
     return out
 
@@ -171,7 +171,7 @@ class GPDMPosterior:
         centred_poses: np.ndarray,
         mean: np.ndarray,
         weights: np.ndarray,
-        sequence_lengths: Sequence[int],
+        sequence_lengths: Sequence[int] | np.ndarray,
         reconstruction_kernel: ReconstructionKernel,
         dynamics_kernel: DynamicsKernel,
         noise_floor: float,

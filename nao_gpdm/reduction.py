@@ -149,6 +149,7 @@ class Reduction(ParamsMixin):
 
     _type: ClassVar[str] = ""
     _fitted_attribute: ClassVar[str] = "n_features_in_"
+    n_features_in_: int
 
     def fit(self, Y: Any) -> Reduction:
         raise NotImplementedError
@@ -226,6 +227,8 @@ class Standardizer(Reduction):
     """
 
     _type = "standardizer"
+    mean_: np.ndarray
+    scale_: np.ndarray
 
     def __init__(self, scale: bool = True, min_std: float = 1e-8) -> None:
         self.scale = scale
@@ -265,6 +268,9 @@ class Standardizer(Reduction):
 
 class _Normalising(Reduction):
     """A reduction that works on :class:`Standardizer`-normalised poses."""
+
+    standardize: bool
+    standardizer_: Standardizer
 
     def _fit_standardizer(self, poses: np.ndarray) -> tuple[Standardizer, np.ndarray]:
         # Not stored until the whole fit succeeds, so a failed fit leaves no half state.

@@ -25,7 +25,7 @@ from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING, Any
 
 from nao_gpdm.exceptions import ParameterError
-from nao_gpdm.gpdm import GPDM, OPTIMIZERS, FitProgress
+from nao_gpdm.gpdm import DYNAMICS_ORDERS, GPDM, OPTIMIZERS, FitProgress
 from nao_gpdm.joints import DEFAULT_JOINT_NAMES
 from nao_gpdm.reduction import REDUCTION_NAMES
 from nao_gpdm.reporting import format_duration
@@ -76,6 +76,7 @@ class TrainingConfig:
     reduction_params: Mapping[str, Any] = field(default_factory=dict)
     n_components: int = 3
     balanced: bool = True
+    dynamics_order: int = 1
     n_outer: int = 50
     n_inner: int = 10
     optimizer: str = "L-BFGS-B"
@@ -118,6 +119,11 @@ class TrainingConfig:
         least = max(3, self.n_components + 1)
         set_("n_frames", check_int("n_frames", self.n_frames, least, error=TrainingConfigError))
         set_("balanced", check_bool("balanced", self.balanced, error=TrainingConfigError))
+        if self.dynamics_order not in DYNAMICS_ORDERS or isinstance(self.dynamics_order, bool):
+            fail(
+                "dynamics_order",
+                f"must be one of {', '.join(map(str, DYNAMICS_ORDERS))}, got {self.dynamics_order!r}",
+            )
         check_choice("optimizer", self.optimizer, OPTIMIZERS, error=TrainingConfigError)
         check_choice("reduction", self.reduction, REDUCTION_NAMES, error=TrainingConfigError)
         if not isinstance(self.reduction_params, Mapping) or not all(
@@ -133,8 +139,10 @@ class TrainingConfig:
         except (ValueError, TypeError) as exc:
             # A parameter the caller passed (sigma) stays named; the reduction's own name
             # for the whole set (kernel_params) means nothing here, where it is reduction_params.
-            named = not isinstance(exc, ParameterError) or exc.field in params
-            reason = str(exc) if named else exc.reason
+            if isinstance(exc, ParameterError) and exc.field not in params:
+                reason = exc.reason
+            else:
+                reason = str(exc)
             fail("reduction_params", f"{reason} (reduction {self.reduction!r})")
 
     def to_dict(self) -> dict[str, Any]:
@@ -151,6 +159,7 @@ class TrainingConfig:
             reduction=self.reduction,
             reduction_params=dict(self.reduction_params) or None,
             balanced=self.balanced,
+            dynamics_order=self.dynamics_order,
             n_outer=self.n_outer,
             n_inner=self.n_inner,
             optimizer=self.optimizer,

@@ -206,7 +206,7 @@ def write_report_files(
                     (starts[k] + np.arange(len(recorded))) / rate_hz,
                     recorded,
                     back,
-                    list(model.joint_names_),
+                    list(model.joint_names_ or ()),
                     path=directory / name,
                     title=f"{label}recorded vs restored{where}",
                 )

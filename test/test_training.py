@@ -139,6 +139,8 @@ def test_defaults_are_the_papers_setup():
         ("joint_names", "HeadYaw", "list"),
         ("joint_names", ("HeadYaw", "HeadYaw"), "repeated: HeadYaw"),
         ("topic", "", "topic name"),
+        ("dynamics_order", 3, "one of 1, 2"),
+        ("dynamics_order", True, "one of 1, 2"),
     ],
 )
 def test_bad_config_names_the_field(field, value, text):
@@ -518,3 +520,13 @@ def test_fit_keeps_a_motion_files_own_rate(tmp_path, capsys):
     argv = ["fit", str(path), "--train-frames", "60", "-I", "1", "-L", "2", "--out", str(out)]
     assert cli.main(argv) == 0
     assert load_model(out).metadata_["rate_hz"] == pytest.approx(50.0)
+
+
+def test_a_second_order_configuration_trains_a_second_order_model(tiny_walk):
+    """dynamics_order reaches the model (and its file) through TrainingConfig."""
+    config = TrainingConfig(n_frames=60, n_outer=1, n_inner=2, reduction="pca", dynamics_order=2)
+    motion = Motion(DEFAULT_JOINT_NAMES, tiny_walk[:100], np.arange(100) / 100.0)
+    data = datasets.prepare_training_data([motion], config)
+    model = train(data, config)
+    assert model.dynamics_order == 2
+    assert model.posterior_.dynamics_inputs.shape[1] == 2 * model.n_components

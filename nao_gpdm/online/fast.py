@@ -513,11 +513,11 @@ class FastPosterior:
         if not math.isfinite(f):
             return None
         fresh = hessian is None  # H was computed at x
-        g, H = self.derivatives(2 if fresh else 1)
-        if not fresh:
-            H = hessian
-        if not all_finite(g, H):
+        g, H_here = self.derivatives(2 if fresh else 1)
+        H_start = H_here if hessian is None else hessian
+        if H_start is None or not all_finite(g, H_start):
             return None
+        H: list[list[float]] = H_start
         lengthscale = self.rec_lengthscale
         tol, reuse_size = xtol * lengthscale, reuse * lengthscale
         radius = lengthscale
@@ -528,7 +528,7 @@ class FastPosterior:
                 self.last_hessian = H
                 # the quadratic model's value at the final point
                 return x + np.array(p), f + 0.5 * sum(a * b for a, b in zip(g, p)), evaluations
-            if size > radius:
+            if p is None or size > radius:  # no Newton step, or one beyond the radius
                 p = trust_region_step(H, g, radius)
                 size = radius
             predicted = -sum(a * b for a, b in zip(g, p)) - 0.5 * sum(
@@ -545,9 +545,8 @@ class FastPosterior:
                 (predicted > 0.0 and actual >= 1e-4 * predicted) or unresolved
             ):
                 keep_hessian = fresh and size <= reuse_size
-                g_new, H_new = self.derivatives(1 if keep_hessian else 2)
-                if keep_hessian:
-                    H_new = H
+                g_new, H_computed = self.derivatives(1 if keep_hessian else 2)
+                H_new = H if keep_hessian or H_computed is None else H_computed
                 if unresolved and max(map(abs, g_new)) > max(map(abs, g)):
                     g_new = [math.nan]  # rejected
                 if all_finite(g_new, H_new):
@@ -562,8 +561,10 @@ class FastPosterior:
                 # a step from a Hessian of elsewhere failed: get the one at x
                 self.value(x, target, prior)
                 evaluations += 1
-                g, H = self.derivatives(2)
-                fresh = True
+                g, H_computed = self.derivatives(2)
+                if H_computed is None:  # not with order 2
+                    return None
+                H, fresh = H_computed, True
                 continue
             radius = 0.25 * size
             if radius < 1e-3 * tol:

@@ -226,6 +226,7 @@ class LatentFilter:
 
     def _recent(self) -> np.ndarray:
         """latent_ and, if known, the latent before it (oldest first)."""
+        assert self.latent_ is not None  # called with a previous latent only
         if self._previous is None or self.posterior.dynamics_order == 1:
             return self.latent_[None]
         return np.vstack([self._previous, self.latent_])
