@@ -124,18 +124,27 @@ class PoseBaseline(ParamsMixin):
         raise NotImplementedError
 
 
-class LastPoseBaseline(PoseBaseline):
-    """Predict that the robot stays where it is: frame ``t + k`` = frame ``t``."""
+class _RuleBaseline(PoseBaseline):
+    """A baseline with nothing to learn but the joint count (a fixed rule)."""
 
-    def fit(self, sequences: ArrayLike | Sequence[ArrayLike]) -> LastPoseBaseline:
-        """Record the joint count; there is nothing else to learn.
+    _window: int
+
+    def fit(self, sequences: ArrayLike | Sequence[ArrayLike]) -> _RuleBaseline:
+        """Record the joint count.
 
         Raises:
             ValueError: ``sequences`` is empty, not 2-D, or holds NaN/inf.
         """
         self.n_features_in_ = as_sequences(sequences, "sequences")[0].shape[1]
-        self.window_ = 1
+        self.window_ = self._window
         return self
+
+
+class LastPoseBaseline(_RuleBaseline):
+    """Predict that the robot stays where it is: frame ``t + k`` = frame ``t``."""
+
+    #: frames one prediction uses
+    _window = 1
 
     def predict_ahead(self, poses: ArrayLike, k: int) -> FloatArray:
         """Row ``t`` of the result predicts frame ``t + k``: a copy of row ``t``.
@@ -150,22 +159,14 @@ class LastPoseBaseline(PoseBaseline):
         return array[0].copy() if single else array.copy()
 
 
-class ConstantVelocityBaseline(PoseBaseline):
+class ConstantVelocityBaseline(_RuleBaseline):
     """Keep the last step going: frame ``t + k`` = ``y_t + k (y_t - y_{t-1})``.
 
     Row 0 has no previous frame; it is taken to equal row 0 (velocity 0), so row 0
     predicts the last pose.
     """
 
-    def fit(self, sequences: ArrayLike | Sequence[ArrayLike]) -> ConstantVelocityBaseline:
-        """Record the joint count; there is nothing else to learn.
-
-        Raises:
-            ValueError: ``sequences`` is empty, not 2-D, or holds NaN/inf.
-        """
-        self.n_features_in_ = as_sequences(sequences, "sequences")[0].shape[1]
-        self.window_ = 2
-        return self
+    _window = 2
 
     def predict_ahead(self, poses: ArrayLike, k: int) -> FloatArray:
         """Row ``t`` of the result predicts frame ``t + k`` from rows ``t - 1`` and ``t``.

@@ -77,8 +77,10 @@ class GPDMObjective:
         dynamics_weight: float,
         kappa: float,
         dynamics_order: int = 1,
+        joint_noise_floor: float | None = None,
     ):
         self.poses = np.asfortranarray(poses)
+        self.joint_noise_floor = joint_noise_floor
         self.n_frames, self.n_joints = poses.shape
         self.latent_dim = latent_dim
         self.reconstruction_kernel = reconstruction_kernel
@@ -112,11 +114,18 @@ class GPDMObjective:
 
     # -- W ----------------------------------------------------------------------------
     def optimal_weights(self, latent: np.ndarray) -> np.ndarray:
-        """Closed-form minimiser w_m^2 = N / (Y_m^T K_Y^-1 Y_m + 1/kappa^2)."""
+        """Closed-form minimiser w_m^2 = N / (Y_m^T K_Y^-1 Y_m + 1/kappa^2), each w_m at
+        most sqrt(beta3) / ``joint_noise_floor`` when that is set."""
         L = cholesky(self.reconstruction_kernel.gram(latent).K)
         half, info = lapack.dtrtrs(L, self.poses, lower=1)
         quad = np.einsum("ij,ij->j", half, half)
-        return np.sqrt(self.n_frames / (quad + 1.0 / self.kappa**2))
+        weights = np.sqrt(self.n_frames / (quad + 1.0 / self.kappa**2))
+        if self.joint_noise_floor is None:
+            return weights
+        # The noise std of joint m is sqrt(beta3) / w_m; L is convex in w_m, so the
+        # minimiser over w_m <= sqrt(beta3) / floor is the unconstrained one, clipped.
+        cap = np.sqrt(self.reconstruction_kernel.noise) / self.joint_noise_floor
+        return np.minimum(weights, cap)
 
     def weight_terms(self) -> float:
         """The terms of L that depend on W alone."""
@@ -211,6 +220,12 @@ class GPDM(ParamsMixin):
         x_t = f(x_{t-1}, x_{t-2}) (Wang, Fleet & Hertzmann 2008; METHOD.md §5): the
         dynamics GP's input carries the latent velocity, so phases that pass one
         pose in opposite directions stay apart.
+    joint_noise_floor : the least observation noise (std, rad) the model assumes on any
+        joint, or None (the paper's model). The closed-form W update makes each joint's
+        noise std sqrt(beta3) / w_m match what the reconstruction leaves unexplained,
+        so a joint that only jitters by an encoder count or two gets the largest
+        weight of all and the latent is spent on its jitter (METHOD.md §2); the floor
+        caps w_m at sqrt(beta3) / floor.
     seed : seeds the reduction where it is random (auto-encoder); the rest is deterministic.
     callback : called with a :class:`FitProgress` after each outer iteration.
     reconstruction_kernel, dynamics_kernel : the kernels' starting hyper-parameters, as
@@ -258,6 +273,7 @@ class GPDM(ParamsMixin):
         reconstruction_kernel: ReconstructionKernel | None = None,
         dynamics_kernel: DynamicsKernel | None = None,
         dynamics_order: int = 1,
+        joint_noise_floor: float | None = None,
     ):
         self.n_components = n_components
         self.reduction = reduction
@@ -273,6 +289,7 @@ class GPDM(ParamsMixin):
         self.reconstruction_kernel = reconstruction_kernel
         self.dynamics_kernel = dynamics_kernel
         self.dynamics_order = dynamics_order
+        self.joint_noise_floor = joint_noise_floor
 
     # -- fitted state ---------------------------------------------------------------------
     # Views of posterior_, so the fitted state has one home (AttributeError before fit).
@@ -340,6 +357,11 @@ class GPDM(ParamsMixin):
             raise ValueError(f"kappa must be positive and finite, got {self.kappa!r}")
         if not (np.isfinite(self.noise_floor) and self.noise_floor > 0):
             raise ValueError(f"noise_floor must be positive and finite, got {self.noise_floor!r}")
+        floor = self.joint_noise_floor
+        if floor is not None and not (
+            isinstance(floor, int | float | np.floating) and np.isfinite(floor) and floor > 0
+        ):
+            raise ValueError(f"joint_noise_floor must be positive or None, got {floor!r}")
         if self.dynamics_order not in DYNAMICS_ORDERS or isinstance(self.dynamics_order, bool):
             raise ValueError(
                 f"dynamics_order must be one of {DYNAMICS_ORDERS}, got {self.dynamics_order!r}"
@@ -438,6 +460,7 @@ class GPDM(ParamsMixin):
             dynamics_weight,
             self.kappa,
             self.dynamics_order,
+            self.joint_noise_floor,
         )
         vector = objective.pack(latent)
         history: list[float] = []

@@ -55,6 +55,9 @@ def _model_params(model: GPDM) -> dict[str, Any]:
         "noise_floor": float(model.noise_floor),
         "seed": int(model.seed),
         "dynamics_order": int(model.dynamics_order),
+        "joint_noise_floor": None
+        if model.joint_noise_floor is None
+        else float(model.joint_noise_floor),
         "reconstruction_kernel": None
         if model.reconstruction_kernel is None
         else model.reconstruction_kernel.as_dict(),

@@ -223,16 +223,21 @@ class Standardizer(Reduction):
 
     A joint whose standard deviation is below ``min_std`` (rad) does not move in
     the motion: it is centred and not scaled (``scale_ = 1``). With
-    ``scale=False`` every joint is only centred.
+    ``scale=False`` every joint is only centred. ``scale_floor`` (rad) is the least
+    scale a joint is divided by: a joint that holds still within a few encoder counts
+    (12-bit: 0.0015 rad a count) keeps its small size instead of being scaled up to
+    weigh like motion (METHOD.md §2, the product's normalisation); 0 is the plain
+    z-score of the paper.
     """
 
     _type = "standardizer"
     mean_: np.ndarray
     scale_: np.ndarray
 
-    def __init__(self, scale: bool = True, min_std: float = 1e-8) -> None:
+    def __init__(self, scale: bool = True, min_std: float = 1e-8, scale_floor: float = 0.0) -> None:
         self.scale = scale
         self.min_std = min_std
+        self.scale_floor = scale_floor
 
     def fit(self, Y: Any) -> Standardizer:
         scale = _check_bool("scale", self.scale)
@@ -241,10 +246,15 @@ class Standardizer(Reduction):
             raise ReductionParameterError(
                 "min_std", f"must be a finite number >= 0, got {self.min_std!r}"
             )
+        floor = self.scale_floor
+        if isinstance(floor, bool) or not isinstance(floor, Real) or not 0 <= floor < np.inf:
+            raise ReductionParameterError(
+                "scale_floor", f"must be a finite number >= 0, got {self.scale_floor!r}"
+            )
         poses = _check_poses(Y)
         self.mean_ = poses.mean(axis=0)
         std = poses.std(axis=0)
-        self.scale_ = np.where(scale & (std >= min_std), std, 1.0)
+        self.scale_ = np.where(scale & (std >= min_std), np.maximum(std, floor), 1.0)
         self.n_features_in_ = poses.shape[1]
         return self
 
@@ -269,12 +279,25 @@ class Standardizer(Reduction):
 class _Normalising(Reduction):
     """A reduction that works on :class:`Standardizer`-normalised poses."""
 
-    standardize: bool
+    standardize: bool | float
     standardizer_: Standardizer
+
+    def _make_standardizer(self) -> Standardizer:
+        """``standardize``: True z-scores each joint, False only centres it, a number
+        z-scores with that floor on each joint's scale (rad; see :class:`Standardizer`)."""
+        value = self.standardize
+        if isinstance(value, bool | np.bool_):
+            return Standardizer(scale=bool(value))
+        if isinstance(value, Real) and 0 < value < np.inf:
+            return Standardizer(scale=True, scale_floor=float(value))
+        raise ReductionParameterError(
+            "standardize",
+            f"must be True, False or a scale floor in rad (> 0), got {value!r}",
+        )
 
     def _fit_standardizer(self, poses: np.ndarray) -> tuple[Standardizer, np.ndarray]:
         # Not stored until the whole fit succeeds, so a failed fit leaves no half state.
-        standardizer = Standardizer(scale=_check_bool("standardize", self.standardize))
+        standardizer = self._make_standardizer()
         return standardizer, standardizer.fit_transform(poses)
 
     def _set_standardizer(self, standardizer: Standardizer) -> None:
@@ -289,7 +312,7 @@ class _Normalising(Reduction):
         return {"mean": self.standardizer_.mean_, "scale": self.standardizer_.scale_}
 
     def _restore_standardizer(self, arrays: dict[str, np.ndarray]) -> None:
-        self.standardizer_ = Standardizer(scale=bool(self.standardize))
+        self.standardizer_ = self._make_standardizer()
         self.standardizer_._set_state({}, arrays)
         self.n_features_in_ = self.standardizer_.n_features_in_
 
@@ -303,7 +326,7 @@ class PCA(_Normalising):
 
     _type = "pca"
 
-    def __init__(self, n_components: int = 3, standardize: bool = True) -> None:
+    def __init__(self, n_components: int = 3, standardize: bool | float = True) -> None:
         self.n_components = n_components
         self.standardize = standardize
 
@@ -388,7 +411,7 @@ class KernelPCA(_Normalising):
         n_components: int = 3,
         kernel: str = "rbf",
         kernel_params: dict[str, Any] | None = None,
-        standardize: bool = True,
+        standardize: bool | float = True,
     ) -> None:
         self.n_components = n_components
         self.kernel = kernel
@@ -545,7 +568,7 @@ class AutoEncoder(_Normalising):
         n_components: int = 3,
         max_iter: int = 2000,
         seed: int = 0,
-        standardize: bool = True,
+        standardize: bool | float = True,
     ) -> None:
         self.n_components = n_components
         self.max_iter = max_iter

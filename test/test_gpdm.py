@@ -353,3 +353,43 @@ def test_second_order_model_predicts_from_two_latents():
         GPDM(dynamics_order=3).fit(poses)
     with pytest.raises(ValueError, match="coordinates"):
         model.predict_next_latent(np.zeros(3))
+
+
+def test_joint_noise_floor_caps_the_weights_at_the_box_minimiser():
+    """w_m <= sqrt(beta3) / floor, and the W update is L's minimiser over that box."""
+    rng = np.random.default_rng(7)
+    poses = _toy_poses(60)
+    poses = np.hstack([poses, 1e-3 * rng.normal(size=(60, 2))])  # two jittering joints
+    free = GPDM(reduction="pca", n_outer=3, n_inner=5).fit(poses)
+    floor = 0.05
+    capped = GPDM(reduction="pca", n_outer=3, n_inner=5, joint_noise_floor=floor).fit(poses)
+    assert free.weights_[-2:].min() > free.weights_[:6].max()  # jitter weighs most
+    # (the last W update used the noise beta3 of that moment; the fit moved it since)
+    assert capped.weights_[-2:].max() < 0.5 * free.weights_[-2:].min()
+    obj = GPDMObjective(
+        capped.centred_poses_,
+        capped.sequence_lengths_,
+        3,
+        capped.reconstruction_kernel_,
+        capped.dynamics_kernel_,
+        capped.dynamics_weight_,
+        capped.kappa,
+        joint_noise_floor=floor,
+    )
+    vector = obj.pack(capped.latent_)
+    obj.weights = obj.optimal_weights(capped.latent_)
+    cap = np.sqrt(capped.reconstruction_kernel_.noise) / floor
+    assert np.all(obj.weights <= cap * (1 + 1e-12))
+    assert np.sum(np.isclose(obj.weights, cap)) >= 2  # the jittering joints at least
+    best = obj(vector)[0]
+    for m in range(len(obj.weights)):
+        for factor in (0.99, 1.01):
+            trial = obj.weights.copy()
+            trial[m] *= factor
+            if trial[m] > cap:
+                continue  # outside the box
+            saved, obj.weights = obj.weights, trial
+            assert obj(vector)[0] > best
+            obj.weights = saved
+    with pytest.raises(ValueError, match="joint_noise_floor"):
+        GPDM(joint_noise_floor=0.0).fit(poses)

@@ -399,3 +399,35 @@ def test_real_walk_data_matches_sklearn(shared_data):
     kpca = KernelPCA(n_components=3, kernel="rbf")
     sk = SkKernelPCA(3, eigen_solver="dense", **_sklearn_kernel_args("rbf", Yn))
     _assert_equal_up_to_column_signs(kpca.fit_transform(Y), sk.fit_transform(Yn), atol=1e-8)
+
+
+def test_a_scale_floor_keeps_a_jittering_joint_small() -> None:
+    """METHOD.md §2: a joint that holds still within encoder counts is not scaled up."""
+    from nao_gpdm.reduction import Standardizer
+
+    rng = np.random.default_rng(3)
+    moving = np.sin(np.linspace(0, 6 * np.pi, 300))[:, None] * 0.4
+    jitter = rng.integers(-1, 2, size=(300, 1)) * (2 * np.pi / 4096)  # +-1 count
+    poses = np.hstack([moving, jitter])
+    plain = Standardizer().fit(poses)
+    floored = Standardizer(scale_floor=0.01).fit(poses)
+    np.testing.assert_allclose(plain.scale_, poses.std(axis=0))
+    np.testing.assert_allclose(floored.scale_, [poses[:, 0].std(), 0.01])
+    assert plain.transform(poses)[:, 1].std() == pytest.approx(1.0)
+    assert floored.transform(poses)[:, 1].std() == pytest.approx(poses[:, 1].std() / 0.01)
+    with pytest.raises(ValueError, match="scale_floor"):
+        Standardizer(scale_floor=-1.0).fit(poses)
+
+
+def test_standardize_as_a_number_is_the_scale_floor() -> None:
+    """PCA with standardize=s equals PCA of the poses divided by max(std, s) by hand."""
+    rng = np.random.default_rng(4)
+    poses = np.hstack([rng.normal(size=(200, 3)), 1e-3 * rng.normal(size=(200, 2))])
+    scale = np.maximum(poses.std(axis=0), 0.05)
+    by_hand = make_reduction("pca", n_components=2, standardize=False).fit_transform(
+        (poses - poses.mean(axis=0)) / scale
+    )
+    floored = make_reduction("pca", n_components=2, standardize=0.05).fit_transform(poses)
+    np.testing.assert_allclose(floored, by_hand, atol=1e-10)
+    with pytest.raises(ValueError, match="standardize"):
+        make_reduction("pca", n_components=2, standardize=-0.1).fit(poses)
