@@ -29,7 +29,7 @@ from nao_gpdm.gpdm import DYNAMICS_ORDERS, GPDM, OPTIMIZERS, FitProgress
 from nao_gpdm.joints import DEFAULT_JOINT_NAMES
 from nao_gpdm.reduction import REDUCTION_NAMES
 from nao_gpdm.reporting import format_duration
-from nao_gpdm.validation import check_bool, check_choice, check_int, is_real
+from nao_gpdm.validation import check_bool, check_choice, check_int, check_real, is_real
 
 if TYPE_CHECKING:
     from nao_gpdm.datasets import TrainingData
@@ -77,6 +77,7 @@ class TrainingConfig:
     n_components: int = 3
     balanced: bool = True
     dynamics_order: int = 1
+    joint_noise_floor: float | None = None
     n_outer: int = 50
     n_inner: int = 10
     optimizer: str = "L-BFGS-B"
@@ -119,6 +120,16 @@ class TrainingConfig:
         least = max(3, self.n_components + 1)
         set_("n_frames", check_int("n_frames", self.n_frames, least, error=TrainingConfigError))
         set_("balanced", check_bool("balanced", self.balanced, error=TrainingConfigError))
+        set_(
+            "joint_noise_floor",
+            check_real(
+                "joint_noise_floor",
+                self.joint_noise_floor,
+                positive=True,
+                optional=True,
+                error=TrainingConfigError,
+            ),
+        )
         if self.dynamics_order not in DYNAMICS_ORDERS or isinstance(self.dynamics_order, bool):
             fail(
                 "dynamics_order",
@@ -160,6 +171,7 @@ class TrainingConfig:
             reduction_params=dict(self.reduction_params) or None,
             balanced=self.balanced,
             dynamics_order=self.dynamics_order,
+            joint_noise_floor=self.joint_noise_floor,
             n_outer=self.n_outer,
             n_inner=self.n_inner,
             optimizer=self.optimizer,
