@@ -65,6 +65,12 @@ class GPDMObjective:
 
     Called with the packed vector ``[X.ravel(), theta_Y, theta_X]`` it returns
     ``(L, dL/dvector)`` from one Cholesky and one inverse of each kernel matrix.
+
+    The first frame(s) of each sequence carry the isotropic prior 1/2 x^T x with
+    weight 1, as METHOD.md §3 writes L, for GPDM and B-GPDM alike. Wang's code
+    multiplies this term by the balance weight lambda too; with lambda = M/d that pulls
+    the start of each sequence towards the origin M/d times harder, which the spec does
+    not ask for.
     """
 
     def __init__(
