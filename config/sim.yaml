@@ -12,6 +12,11 @@ sim:
     time_constant_s: 0.04
     # 2 pi / 4096: the NAO's 12-bit magnetic rotary encoders; 0 publishes exact angles.
     encoder_resolution_rad: 0.0015339807878856412
+    # Encoder read noise (rad, standard deviation) before rounding to the grid; 0: none.
+    # 0.000767 (half a count, nao_gpdm.synth.SENSOR_NOISE_RAD) makes still joints jitter
+    # by one or two counts as a NAO's do.
+    sensor_noise_rad: 0.0
+    noise_seed: 0
     # Start pose, one value per joint name (write floats: 0.0, not 0);
     # [] leaves it unset: zeros clamped into the joint limits.
     initial_positions: []

@@ -12,10 +12,15 @@ length ``dt``, in this order:
 2. ``|dx| <= max_velocity * dt``: the motor cannot move faster;
 3. ``lower <= x <= upper``.
 
-The measured angle is ``x`` rounded to the encoder grid
+The measured angle is ``x`` plus the read noise (gaussian, standard deviation
+``sensor_noise_rad``, drawn afresh for every joint at every step from a generator
+seeded with ``noise_seed``; default 0, no noise) rounded to the encoder grid
 (:data:`nao_gpdm.synth.ENCODER_STEP_RAD`, 12-bit magnetic rotary encoders,
 ``2 pi / 4096`` rad; also applied to the hand ratio, as the synthesiser does),
-kept on-grid inside the limits.
+kept on-grid inside the limits; RHipYawPitch reads what LHipYawPitch reads (one
+motor, one encoder). Without noise a joint that holds still reads one count
+forever; a physical NAO's still joints jitter by one or two counts (METHOD.md §6),
+which :data:`nao_gpdm.synth.SENSOR_NOISE_RAD` (half a count) reproduces.
 
 Why ``tau = 0.04`` s by default (a modelling choice, not a measurement): the
 NAO's drivers command and read the joints every 10-12 ms (DCM / LoLA cycle), so
@@ -54,13 +59,14 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from nao_gpdm.joints import BODY_JOINT_NAMES, HIP_YAW_PITCH_NAMES, limits_arrays
-from nao_gpdm.synth import ENCODER_STEP_RAD
+from nao_gpdm.synth import ENCODER_STEP_RAD, SENSOR_NOISE_RAD
 
 DEFAULT_TIME_CONSTANT_S = 0.04
 
 __all__ = [
     "DEFAULT_TIME_CONSTANT_S",
     "ENCODER_STEP_RAD",
+    "SENSOR_NOISE_RAD",
     "CommandError",
     "ServoModel",
     "ServoState",
@@ -145,9 +151,16 @@ class ServoModel:
     encoder_resolution_rad : encoder grid (> 0), or 0 for exact readings.
     initial_positions : start pose in ``joint_names`` order, inside the limits;
         default zeros clamped into the limits (the elbows' rolls cannot be 0).
+    sensor_noise_rad : standard deviation of the encoders' read noise before
+        rounding (>= 0; 0: none; :data:`SENSOR_NOISE_RAD` is NAO-like).
+    noise_seed : seed of the read noise (:meth:`reset` restarts it), an integer >= 0.
 
     State (after construction, see :meth:`reset`): ``time_s_``, ``positions_``
-    (true angles), ``command_`` (current setpoints), ``velocities_``.
+    (true angles), ``measured_`` (the last reading), ``command_`` (current
+    setpoints), ``velocities_``.
+
+    Raises:
+        ValueError: a parameter out of range (the message names it).
     """
 
     def __init__(
@@ -156,11 +169,15 @@ class ServoModel:
         time_constant_s: float = DEFAULT_TIME_CONSTANT_S,
         encoder_resolution_rad: float = ENCODER_STEP_RAD,
         initial_positions: ArrayLike | None = None,
+        sensor_noise_rad: float = 0.0,
+        noise_seed: int = 0,
     ) -> None:
         self.joint_names = tuple(str(name) for name in joint_names)
         self.time_constant_s = float(time_constant_s)
         self.encoder_resolution_rad = float(encoder_resolution_rad)
         self.initial_positions = initial_positions
+        self.sensor_noise_rad = float(sensor_noise_rad)
+        self.noise_seed = noise_seed
         if not self.joint_names:
             raise ValueError("joint_names is empty: name at least one joint to simulate")
         if len(set(self.joint_names)) != len(self.joint_names):
@@ -174,6 +191,12 @@ class ServoModel:
                 f"encoder_resolution_rad must be > 0 (or 0 for exact readings), "
                 f"got {encoder_resolution_rad!r}"
             )
+        if not (math.isfinite(self.sensor_noise_rad) and self.sensor_noise_rad >= 0):
+            raise ValueError(
+                f"sensor_noise_rad must be >= 0 rad (0: no noise), got {sensor_noise_rad!r}"
+            )
+        if isinstance(noise_seed, bool) or not isinstance(noise_seed, int) or noise_seed < 0:
+            raise ValueError(f"noise_seed must be an integer >= 0, got {noise_seed!r}")
         self._index = {name: i for i, name in enumerate(self.joint_names)}
         left, right = HIP_YAW_PITCH_NAMES
         # (motor, mirror) when both hip joints are simulated: the mirror copies the motor.
@@ -219,12 +242,23 @@ class ServoModel:
         self.command_ = self._initial.copy()
         self.velocities_ = np.zeros(len(self.joint_names))
         self._trajectory: _Trajectory | None = None
+        self._noise = np.random.default_rng(self.noise_seed)
+        self.measured_ = self._read()
         return self
+
+    def _read(self) -> np.ndarray:
+        """One reading of the encoders: true angles plus read noise, on the grid, in limits."""
+        values = self.positions_
+        if self.sensor_noise_rad > 0:
+            values = values + self._noise.normal(0.0, self.sensor_noise_rad, values.shape)
+        reading = quantise(values, self.encoder_resolution_rad, self.lower_, self.upper_)
+        self._mirror_hips(reading)
+        return reading
 
     @property
     def measured_positions(self) -> np.ndarray:
-        """The current angles as the encoders report them."""
-        return quantise(self.positions_, self.encoder_resolution_rad, self.lower_, self.upper_)
+        """The angles as the encoders reported them at the last step (or the reset)."""
+        return self.measured_.copy()
 
     @property
     def trajectory_active(self) -> bool:
@@ -425,11 +459,13 @@ class ServoModel:
         self._mirror_hips(new)
         self.velocities_ = (new - self.positions_) / dt
         self.positions_ = new
+        self.measured_ = self._read()
         self.time_s_ += dt
         return self.state()
 
     def __repr__(self) -> str:
         return (
             f"ServoModel({len(self.joint_names)} joints, time_constant_s={self.time_constant_s}, "
-            f"encoder_resolution_rad={self.encoder_resolution_rad:.6g})"
+            f"encoder_resolution_rad={self.encoder_resolution_rad:.6g}, "
+            f"sensor_noise_rad={self.sensor_noise_rad:.6g})"
         )

@@ -28,6 +28,10 @@ Parameters:
   limits still apply).
 - ``encoder_resolution_rad`` (double, default 2 pi / 4096): the encoder grid; 0
   publishes exact positions.
+- ``sensor_noise_rad`` (double, default 0.0): standard deviation of the encoders'
+  read noise before rounding; ``nao_gpdm.synth.SENSOR_NOISE_RAD`` (half a count)
+  makes still joints jitter by one or two counts as a NAO's do.
+- ``noise_seed`` (int, default 0): seed of that noise.
 - ``initial_positions`` (double array, default unset): the start pose, one value
   per joint name, inside the limits; unset: zeros clamped into the limits.
 - ``joint_names`` (string array, default the 26 NAO body joints in naoqi order):
@@ -132,6 +136,12 @@ class SimNode(Node):
             describe(description="encoder grid (rad); 0: exact"),
         )
         self.declare_parameter(
+            "sensor_noise_rad",
+            0.0,
+            describe(description="encoder read noise (rad, standard deviation); 0: none"),
+        )
+        self.declare_parameter("noise_seed", 0, describe(description="seed of the read noise"))
+        self.declare_parameter(
             "initial_positions",
             Parameter.Type.DOUBLE_ARRAY,
             describe(description="start pose per joint; unset: zeros clamped to the limits"),
@@ -155,6 +165,8 @@ class SimNode(Node):
             time_constant_s=float(self.get_parameter("time_constant_s").value),
             encoder_resolution_rad=float(self.get_parameter("encoder_resolution_rad").value),
             initial_positions=None if initial is None else list(initial),
+            sensor_noise_rad=float(self.get_parameter("sensor_noise_rad").value),
+            noise_seed=int(self.get_parameter("noise_seed").value),
         )
         self.joint_states_topic = self._topic("joint_states_topic", required=True)
         self.command_topic = self._topic("command_topic")

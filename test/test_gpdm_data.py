@@ -26,35 +26,38 @@ def walk_report():
 def test_walk_one_step_beats_last_pose_and_linear_ar(walk_report):
     _, _, _, report = walk_report
     p = report["prediction"]
-    assert p["onestep_rmse"] < 0.8 * p["baseline_last_pose_rmse"]
+    # Measured on the synthesiser of issue 10 (stride variation, held joints): 0.90 and
+    # 0.61 of the last pose's (0.65 and 0.32 on the old sum-of-harmonics walk).
+    assert p["onestep_rmse"] < p["baseline_last_pose_rmse"]
     assert p["onestep_rmse"] < p["baseline_ar1_pca3_rmse"]
-    assert p["kstep_rmse"] < 0.5 * p["baseline_last_pose_kstep_rmse"]
+    assert p["kstep_rmse"] < 0.75 * p["baseline_last_pose_kstep_rmse"]
 
 
-def test_walk_rollout_report_sees_where_the_latent_goes(walk_report):
-    """The restored rollout stays finite and within the training range (plus one span),
-    and the report's ``bounded`` also asks where the *latent* went.
+def test_walk_rollout_report_sees_where_the_rollout_goes(walk_report):
+    """The report's ``bounded`` asks both where the restored poses and where the
+    *latent* went, by the rule of ``metrics.rollout_report`` recomputed here.
 
-    Whether the rollout keeps cycling is not asserted: it depends on which MAP optimum
-    the fit reaches. This fit (objective -132522) rolls out to a fixed point outside
-    the training latent (one coordinate at 5.6 against a training maximum of 2.1),
-    where every kernel vanishes and the restored pose is the mean pose: still poses
-    inside the range, a latent that ran off. The report must call that unbounded.
+    Whether this fit's rollout keeps cycling is not asserted (issue #11 is about that;
+    ``benchmarks/generate.py`` measures it): it depends on which MAP optimum the fit
+    reaches. On the shipped walk the paper's model rolls out of the training latent
+    (to 3.8 times its extent), where every kernel vanishes and the restored pose drifts
+    to the mean pose, a little outside the recorded range of two joints.
     """
     model, train, _, report = walk_report
-    start = model.latent_[-1]
-    latent = model.rollout(start, 1000)
+    latent = model.rollout(model.latent_[-1], 1000)
     rollout = model.latent_to_pose(latent)
     assert np.all(np.isfinite(rollout))
-    lo, hi = train.min(axis=0), train.max(axis=0)
-    span = hi - lo
-    assert np.all(rollout >= lo - span) and np.all(rollout <= hi + span)
-    # the report judges the last half against the training latent's box widened by half
-    # its extent on each side (metrics.rollout_report)
-    tail, box_lo, box_hi = latent[500:], model.latent_.min(axis=0), model.latent_.max(axis=0)
+    # the report judges the last half: poses within the data's range widened by one
+    # span (floored at 5 % of the largest), latent within its box widened by half
+    tail, poses = latent[500:], rollout[500:]
+    span = np.ptp(train, axis=0)
+    scale = np.maximum(span, 0.05 * span.max())
+    lo, hi = train.min(axis=0) - scale, train.max(axis=0) + scale
+    poses_inside = bool(np.all((poses >= lo) & (poses <= hi)))
+    box_lo, box_hi = model.latent_.min(axis=0), model.latent_.max(axis=0)
     margin = 0.5 * (box_hi - box_lo)
     latent_inside = bool(np.all((tail >= box_lo - margin) & (tail <= box_hi + margin)))
-    assert report["rollout"]["bounded"] == latent_inside
+    assert report["rollout"]["bounded"] == (poses_inside and latent_inside)
 
 
 def test_walk_latent_is_smooth_and_restores_the_angles(walk_report):

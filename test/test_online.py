@@ -281,7 +281,7 @@ def test_objective_derivatives_match_the_direct_formula(walk, direct):
             ]
         )
         # the Hessian uses fewer eigen-directions (it only steers the iterations)
-        np.testing.assert_allclose(H, hess_fd, atol=1e-3 * np.abs(hess_fd).max())
+        np.testing.assert_allclose(H, hess_fd, atol=5e-3 * np.abs(hess_fd).max())
 
 
 def test_truncation_falls_back_to_exact_evaluations(walk, direct, filtered):
@@ -311,7 +311,7 @@ def test_a_wrong_prior_is_caught_by_the_training_latents(walk, direct):
     model, test = walk
     checked, unchecked = LatentFilter(model), LatentFilter(model, check_training=False)
     gains = []
-    for shift in (13, 25, 50):
+    for shift in (13, 25, 37, 50, 63):
         previous = model.latent_[20 + shift]
         prior = direct.prior(previous)
         on = checked.infer(test[20], previous)

@@ -314,3 +314,77 @@ def test_step_refuses_bad_dt_and_initial_pose_is_used() -> None:
         with pytest.raises(ValueError, match="dt"):
             model.step(dt)
     np.testing.assert_array_equal(model.step(DT).positions, [0.2, -0.3])
+
+
+def test_read_noise_gives_the_gaussian_count_probabilities_and_leaves_the_motion_alone() -> None:
+    # A joint held still at 0.3 counts above a grid point: each reading is that count
+    # plus gaussian noise, rounded; P(count k) = Phi((k + 1/2 - x0) / s) - Phi((k - 1/2 - x0) / s).
+    sigma_counts, offset = 0.5, 0.3
+    start = (1000 + offset) * ENCODER_STEP_RAD  # HeadYaw, well inside its limits
+    names = ["HeadYaw", "LKneePitch"]
+    noisy = ServoModel(
+        names,
+        initial_positions=[start, 0.5],
+        sensor_noise_rad=sigma_counts * ENCODER_STEP_RAD,
+        noise_seed=11,
+    )
+    clean = ServoModel(names, initial_positions=[start, 0.5])
+    noisy.set_command(["LKneePitch"], [0.9])
+    clean.set_command(["LKneePitch"], [0.9])
+    n = 20000
+    readings = np.empty((n, 2))
+    for k in range(n):
+        state = noisy.step(DT)
+        reference = clean.step(DT)
+        readings[k] = state.measured
+        # The noise is in the reading only: the joints move exactly as without it.
+        np.testing.assert_array_equal(state.positions, reference.positions)
+    counts = np.round(readings[:, 0] / ENCODER_STEP_RAD) - 1000
+    phi = [
+        0.5 * math.erfc(-z / math.sqrt(2)) for z in (np.arange(-3, 5) - 0.5 - offset) / sigma_counts
+    ]
+    expected = np.diff(phi)  # counts -3 .. 3
+    observed = np.array([np.mean(counts == k) for k in range(-3, 4)])
+    # Binomial standard error at n = 20000 is below 0.0036; 4 of them.
+    np.testing.assert_allclose(observed, expected, atol=0.015)
+    assert observed[3] + observed[4] > 0.6  # mostly its own count and the one above
+    # Readings stay on the grid and move with the joint that moves.
+    steps = readings / ENCODER_STEP_RAD
+    np.testing.assert_allclose(steps, np.round(steps), atol=1e-9)
+    assert abs(readings[-1, 1] - 0.9) < 4 * ENCODER_STEP_RAD
+
+
+def test_read_noise_is_seeded_restarts_on_reset_and_mirrors_the_hip_motor() -> None:
+    def readings(model: ServoModel, n: int = 50) -> np.ndarray:
+        return np.array([model.step(DT).measured for _ in range(n)])
+
+    options = {"sensor_noise_rad": 0.001, "encoder_resolution_rad": 0}
+    first = ServoModel(noise_seed=3, **options)
+    again = ServoModel(noise_seed=3, **options)
+    other = ServoModel(noise_seed=4, **options)
+    a = readings(first)
+    np.testing.assert_array_equal(a, readings(again))
+    assert not np.array_equal(a, readings(other))
+    np.testing.assert_array_equal(a, readings(first.reset()))
+    left = BODY_JOINT_NAMES.index("LHipYawPitch")
+    right = BODY_JOINT_NAMES.index("RHipYawPitch")
+    np.testing.assert_array_equal(a[:, left], a[:, right])
+    assert np.std(a - first.positions_) == pytest.approx(0.001, rel=0.1)
+    # Without noise (the default) a still joint reads the same count at every step.
+    still = readings(ServoModel(["HeadYaw"], initial_positions=[0.1]))
+    assert np.unique(still).size == 1
+
+
+@pytest.mark.parametrize(
+    ("options", "text"),
+    [
+        ({"sensor_noise_rad": -0.001}, "sensor_noise_rad must be >= 0"),
+        ({"sensor_noise_rad": math.nan}, "sensor_noise_rad must be >= 0"),
+        ({"noise_seed": -1}, "noise_seed must be an integer >= 0"),
+        ({"noise_seed": 1.5}, "noise_seed must be an integer >= 0"),
+        ({"noise_seed": True}, "noise_seed must be an integer >= 0"),
+    ],
+)
+def test_bad_noise_options_are_refused_by_name(options: dict, text: str) -> None:
+    with pytest.raises(ValueError, match=text):
+        ServoModel(**options)
