@@ -29,6 +29,9 @@ __all__ = [
 
 #: A joint whose range (rad) is below this does not move (METHOD.md section 2).
 STATIC_RANGE = 1e-8
+#: A rollout latent more than this fraction of the training latent's extent outside its
+#: box has run off (:func:`rollout_report`; the predictor's generate mode stops there).
+LATENT_BOUND_FACTOR = 0.5
 
 FloatArray = NDArray[np.float64]
 
@@ -337,7 +340,7 @@ def rollout_report(
     moving_fraction: float = 0.05,
     rollout_latent: ArrayLike | None = None,
     data_latent: ArrayLike | None = None,
-    latent_bound_factor: float = 0.5,
+    latent_bound_factor: float = LATENT_BOUND_FACTOR,
 ) -> dict[str, float | bool]:
     """Does a mean rollout settle into the data's cycle? (METHOD.md section 4)
 

@@ -356,7 +356,8 @@ def test_generate_next_steps_the_rollout_and_stops(model: GPDM) -> None:
     steps = [stream.generate_next() for _ in range(6)]
     assert steps[4:] == [None, None] and stream.generated == 4
     expected = model.rollout(start, 4)
-    for i, (latent, pose) in enumerate(steps[:4]):
+    for i, step in enumerate(steps[:4]):
+        latent, pose = step.latent, step.pose
         np.testing.assert_allclose(latent, expected[i + 1], rtol=0, atol=1e-12)
         expected_pose = np.clip(model.latent_to_pose(expected[i + 1][None, :])[0], lower, upper)
         np.testing.assert_allclose(pose, expected_pose, rtol=0, atol=1e-9)

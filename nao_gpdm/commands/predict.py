@@ -46,7 +46,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--topic", help="input JointState topic (/joint_states)")
     parser.add_argument(
-        "--mode", choices=("filter", "generate"), help="filter the input (default) or generate"
+        "--mode",
+        choices=("filter", "generate", "continue"),
+        help="filter the input (default), generate the model's motion, or filter and take "
+        "over on request (continue; the node's ~/generate service)",
     )
     parser.add_argument("--horizon", type=int, help="poses predicted ahead (10)")
     parser.add_argument(

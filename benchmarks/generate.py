@@ -1,0 +1,318 @@
+"""Generate mode's motion: does the model's mean rollout keep the recording's cycle?
+
+For every case (``_cases.py``: the three shipped bags at 100 Hz, the shared Webots
+walk and side step at 25 Hz, CMU 07_01 at 120 Hz; the training frames that
+``predict_quality.py`` trains on) the model is fitted and its mean rollout run for
+60 s from the first training frame (the first two for a second-order model), as the
+predictor's generate mode does with its defaults. The rollout is judged against the
+training frames by :func:`nao_gpdm.metrics.rollout_report` (METHOD.md §4), the
+rollout's latent against the training latent:
+
+- ``objective``: the fit's L, the negative log posterior (lower is better);
+- ``settles``: bounded (poses and latent), periodic, not decaying or growing;
+  ``bounded``;
+- ``period_ratio``: the last half's dominant period over the data's;
+- ``amplitude_ratio``: the last half's peak-to-peak over the data's, mean over the
+  joints that move; ``amplitude_ratio_min``: the lowest joint's;
+- ``latent_range_ratio``: the rollout latent's extent over the training latent's
+  (largest over dimensions; far above 1: the latent ran off);
+- ``seconds_until_decay``: when the motion died (:func:`seconds_until_decay`); null
+  when it still moves after the 60 s;
+- ``keeps_cycle``: settles with a period ratio within 0.95-1.05 and an amplitude
+  ratio of at least 0.8 (issue #11's goal).
+
+Totals: ``cases`` (a count), ``cases_settling`` and ``cases_keeping_cycle``;
+``case_results`` holds the cases.
+For the shipped walk_forward, ``walk_forward`` holds ``objective_gpdm`` and
+``objective_bgpdm``, the same configuration fitted unbalanced and balanced at the
+paper's budget (I=50, L=10), beside Wang's fits in issue #11 (his code on the same
+500 frames, scored by this project's L: -72,393 GPDM, -135,801 B-GPDM; the project's
+own then: -71,896 and -132,522), and whether each reaches Wang's. The shipped bags are
+remade by ``bags/remake.py``: those references hold for the bags as they were then.
+
+``--config`` picks the model: ``default`` (the trainer's,
+:class:`nao_gpdm.training.TrainingConfig`), ``paper`` (the paper's B-GPDM, RBF-HT A
+initialisation, first-order dynamics) or ``settling`` (GPDM, unbalanced, from the
+PCA of the raw angles: measured to settle on the older shipped walk with period
+ratio 0.998, amplitude 0.877). ``--quick``: I=5, L=5, two cases, a smoke run.
+Progress goes to stderr. One BLAS thread; no ROS process is started.
+
+Usage: ``python benchmarks/generate.py [--quick] [--config default|paper|settling]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from nao_gpdm.parallel import prefer_one_blas_thread
+
+prefer_one_blas_thread()  # as the trainer runs (before numpy loads BLAS)
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import numpy as np  # noqa: E402
+from _cases import Case, bag_case, load_cases  # noqa: E402
+
+from nao_gpdm.gpdm import GPDM  # noqa: E402
+from nao_gpdm.metrics import STATIC_RANGE, dominant_period, rollout_report  # noqa: E402
+from nao_gpdm.parallel import one_blas_thread  # noqa: E402
+from nao_gpdm.reporting import format_duration, json_ready  # noqa: E402
+from nao_gpdm.training import TrainingConfig, train  # noqa: E402
+
+#: Seconds of rollout judged, at every case's own rate (one length for all: the
+#: stability rule compares quarters of the rollout).
+ROLLOUT_S = 60.0
+#: The motion has died once every later period-long window moves less than this
+#: fraction of the data's peak-to-peak (mean over the moving joints).
+DECAY_FRACTION = 0.1
+#: A joint moves when its data range exceeds this fraction of the largest joint's
+#: (:func:`nao_gpdm.metrics.rollout_report`'s rule).
+MOVING_FRACTION = 0.05
+#: Issue #11's goal for a rollout: the data's period within 5 %, 80 % of its amplitude.
+PERIOD_TOLERANCE = 0.05
+MIN_AMPLITUDE_RATIO = 0.8
+#: I and L of ``--quick``, and of the paper (the walk_forward objectives).
+QUICK_ITERATIONS = (5, 5)
+PAPER_ITERATIONS = (50, 10)
+#: Issue #11: Wang's fits of the shipped walk_forward (500 x 23, 100 Hz, I=50, L=10)
+#: scored by this project's L, and the project's own fits then.
+WANG_OBJECTIVE = {"gpdm": -72_393.0, "bgpdm": -135_801.0}
+PROJECT_OBJECTIVE_THEN = {"gpdm": -71_896.0, "bgpdm": -132_522.0}
+
+Progress = Callable[[str], None]
+
+
+def _stderr(message: str) -> None:
+    print(message, file=sys.stderr, flush=True)
+
+
+def model_config(name: str) -> TrainingConfig:
+    """The configuration ``--config`` names (its I and L are the trainer's defaults).
+
+    Raises:
+        ValueError: an unknown name.
+    """
+    defaults = TrainingConfig()
+    if name == "default":
+        return defaults
+    if name == "paper":
+        return replace(
+            defaults,
+            reduction="rbf_ht_a",
+            reduction_params={},
+            n_components=3,
+            balanced=True,
+            dynamics_order=1,
+        )
+    if name == "settling":
+        return replace(
+            defaults, reduction="pca", reduction_params={"standardize": False}, balanced=False
+        )
+    raise ValueError(f"unknown configuration {name!r}: default, paper or settling")
+
+
+CONFIGS = ("default", "paper", "settling")
+
+
+def moving_joints(data_poses: np.ndarray) -> np.ndarray:
+    """The joints whose data range exceeds ``MOVING_FRACTION`` of the largest one's."""
+    data_range = np.ptp(data_poses, axis=0)
+    return data_range > max(STATIC_RANGE, MOVING_FRACTION * data_range.max())
+
+
+def seconds_until_decay(
+    rollout_poses: np.ndarray,
+    data_poses: np.ndarray,
+    rate_hz: float,
+    fraction: float = DECAY_FRACTION,
+) -> float | None:
+    """When the rollout stopped moving, in s from its start; None if it still moves.
+
+    The rollout is cut into windows one data period long (frames; 1 s when the data
+    has no period); a window's amplitude is its peak-to-peak over the data's, mean
+    over the moving joints. The motion has died at the start of the first window
+    from which on every window's amplitude is below ``fraction``; a rollout whose
+    last window still moves has not decayed (None). A latent that ran off restores
+    to the mean pose and so decays here too, at the time it left.
+    """
+    data_poses = np.asarray(data_poses, dtype=float)
+    rollout_poses = np.asarray(rollout_poses, dtype=float)
+    moving = moving_joints(data_poses)
+    data_range = np.ptp(data_poses, axis=0)[moving]
+    period = dominant_period(data_poses)
+    window = int(round(period)) if np.isfinite(period) else int(round(rate_hz))
+    window = max(window, 2)
+    starts = range(0, len(rollout_poses) - window + 1, window)
+    amplitudes = []
+    for start in starts:
+        part = rollout_poses[start : start + window, moving]
+        finite = np.all(np.isfinite(part))
+        amplitudes.append(float(np.mean(np.ptp(part, axis=0) / data_range)) if finite else 0.0)
+    moves = np.array(amplitudes) >= fraction
+    if moves.size == 0 or moves[-1]:
+        return None
+    still_from = 0 if not moves.any() else int(np.flatnonzero(moves)[-1]) + 1
+    return still_from * window / rate_hz
+
+
+def rollout_of(model: GPDM, seconds: float, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
+    """The mean rollout from the first training frame (and the second, for a
+    second-order model), ``seconds`` long: latents and poses.
+
+    A latent that overflowed (a diverging model) gives NaN poses from there on, which
+    :func:`nao_gpdm.metrics.rollout_report` reports as unbounded. This is the rollout
+    before generate mode's guard, which would stop once the latent left the training
+    latents (:data:`nao_gpdm.streaming.LATENT_BOUND_FACTOR`).
+    """
+    order = model.posterior_.dynamics_order
+    start = model.latent_[:order]
+    steps = int(round(seconds * rate_hz)) - (order - 1)
+    with np.errstate(over="ignore", invalid="ignore"):  # divergence is a result here
+        latent = model.rollout(start, steps)
+        if order > 1:
+            latent = np.vstack([start[:-1], latent])
+        finite = np.all(np.isfinite(latent), axis=1)
+        poses = np.full((len(latent), model.posterior_.n_joints), np.nan)
+        poses[finite] = model.latent_to_pose(latent[finite])
+    return latent, poses
+
+
+def run_case(case: Case, progress: Progress | None = None) -> dict[str, Any]:
+    """Fit ``case.data.config``'s model, roll it out for ``ROLLOUT_S``, judge the rollout.
+
+    Returns a JSON-ready dict (NaN as None).
+    """
+    say = progress or (lambda _message: None)
+    data, config = case.data, case.data.config
+    say(
+        f"{case.name}: fitting {data.n_frames} x {len(data.joint_names)} "
+        f"(I={config.n_outer}, L={config.n_inner})"
+    )
+    start = time.perf_counter()
+    model = train(data)
+    fit_s = time.perf_counter() - start
+    poses = data.sequences[0]
+    latent, rollout = rollout_of(model, ROLLOUT_S, data.rate_hz)
+    report = rollout_report(rollout, poses, rollout_latent=latent, data_latent=model.latent_)
+    tail = rollout[len(rollout) // 2 :]
+    moving = moving_joints(poses)
+    per_joint = np.ptp(tail, axis=0)[moving] / np.ptp(poses, axis=0)[moving]
+    decay_s = seconds_until_decay(rollout, poses, data.rate_hz)
+    objective = model.objective()
+    keeps_cycle = bool(
+        report["settles"]
+        and abs(report["period_ratio"] - 1.0) <= PERIOD_TOLERANCE
+        and report["amplitude_ratio"] >= MIN_AMPLITUDE_RATIO
+    )
+    say(
+        f"{case.name}: fitted in {format_duration(fit_s)}; L {objective:.6g}, "
+        f"settles {report['settles']}, period ratio {report['period_ratio']:.4g}, "
+        f"amplitude ratio {report['amplitude_ratio']:.4g}"
+    )
+    return json_ready(
+        {
+            "name": case.name,
+            "rate_hz": data.rate_hz,
+            "train_frames": data.n_frames,
+            "joints": len(data.joint_names),
+            "moving_joints": int(moving.sum()),
+            "fit_s": round(fit_s, 3),
+            "objective": objective,
+            "settles": bool(report["settles"]),
+            "bounded": bool(report["bounded"]),
+            "period_ratio": report["period_ratio"],
+            "amplitude_ratio": report["amplitude_ratio"],
+            "amplitude_ratio_min": float(per_joint.min())
+            if np.all(np.isfinite(per_joint))
+            else None,
+            "latent_range_ratio": report["latent_range_ratio"],
+            "seconds_until_decay": decay_s,
+            "keeps_cycle": keeps_cycle,
+        }
+    )
+
+
+def walk_forward_objectives(
+    config: TrainingConfig, known: dict[str, float], progress: Progress | None = None
+) -> dict:
+    """``objective_gpdm`` / ``objective_bgpdm``: ``config`` fitted unbalanced and balanced on
+    the shipped walk_forward's first 500 frames, against Wang's (issue #11).
+
+    ``known``: objectives already fitted, by :func:`_config_key` (not fitted again).
+    """
+    say = progress or (lambda _message: None)
+    out: dict[str, Any] = {
+        "n_outer": config.n_outer,
+        "n_inner": config.n_inner,
+        "reference_note": "Wang's and the project's L of issue #11 are for the shipped "
+        "walk_forward as it was then; a bag remade since (bags/remake.py) is not comparable",
+    }
+    for key, balanced in (("gpdm", False), ("bgpdm", True)):
+        case = bag_case("walk_forward", replace(config, balanced=balanced))
+        objective = known.get(_config_key(case))
+        if objective is None:
+            say(f"walk_forward {key}: fitting {case.data.n_frames} x {len(case.data.joint_names)}")
+            objective = train(case.data).objective()
+        out[f"objective_{key}"] = objective
+        out[f"reference_wang_{key}"] = WANG_OBJECTIVE[key]
+        out[f"reference_project_then_{key}"] = PROJECT_OBJECTIVE_THEN[key]
+        out[f"reaches_wang_{key}"] = bool(objective <= WANG_OBJECTIVE[key])
+    return out
+
+
+def _config_key(case: Case) -> str:
+    """What decides a fit: the case and its configuration."""
+    return json.dumps([case.name, case.data.config.to_dict()], sort_keys=True)
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="I=5, L=5, two cases (a smoke run)")
+    parser.add_argument(
+        "--config", choices=CONFIGS, default="default", help="the model configuration (default)"
+    )
+    args = parser.parse_args(argv)
+    config = model_config(args.config)
+    outer, inner = QUICK_ITERATIONS if args.quick else (config.n_outer, config.n_inner)
+    config = replace(config, n_outer=outer, n_inner=inner)
+    paper_outer, paper_inner = QUICK_ITERATIONS if args.quick else PAPER_ITERATIONS
+    start = time.perf_counter()
+    with one_blas_thread():
+        # Trained on 07_01; predict_quality's test trial 07_02 is not used here.
+        cases = [
+            replace(case, name="cmu:07_01") if case.name.startswith("cmu:") else case
+            for case in load_cases(config, args.quick)
+        ]
+        results = [run_case(case, _stderr) for case in cases]
+        known = {_config_key(c): r["objective"] for c, r in zip(cases, results)}
+        walk = walk_forward_objectives(
+            replace(config, n_outer=paper_outer, n_inner=paper_inner), known, _stderr
+        )
+    report = {
+        "benchmark": "generate",
+        "config": args.config,
+        "training_config": config.to_dict(),
+        "quick": args.quick,
+        "rollout_s": ROLLOUT_S,
+        "decay_fraction": DECAY_FRACTION,
+        "case_results": results,
+        "cases": len(results),
+        "cases_settling": sum(bool(r["settles"]) for r in results),
+        "cases_keeping_cycle": sum(bool(r["keeps_cycle"]) for r in results),
+        "walk_forward": walk,
+        "wall_s": round(time.perf_counter() - start, 1),
+    }
+    # The joint list is long and the same as the trainer's default: leave it out.
+    report["training_config"].pop("joint_names", None)
+    print(json.dumps(json_ready(report), allow_nan=False))
+
+
+if __name__ == "__main__":
+    main()
