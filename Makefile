@@ -16,7 +16,7 @@ export ROS_DOMAIN_ID
 test: export OPENBLAS_NUM_THREADS := 1
 test: export OMP_NUM_THREADS := 1
 
-.PHONY: venv test demo study lint format bench constraints clean distclean
+.PHONY: venv test demo study lint typecheck format bench constraints clean distclean
 
 venv: $(STAMP)
 
@@ -36,13 +36,27 @@ test: venv
 demo: venv
 	$(BIN)/nao-gpdm demo
 
-# The paper's kernel study on the shipped bags (study_output/).
+# The paper's kernel study, kept in docs/results/: the shipped bags (shipped/), then
+# the real recordings beside the clone (real/: the Webots walk and side step at
+# their 25 Hz keyframe rate, CMU subject 07's walks 01 and 02). About 6 and 1
+# minutes on 2 cores; STUDY_ARGS go to both (e.g. STUDY_ARGS="-I 10" for a quick
+# look). Figures: nao-gpdm study --out study_output.
+STUDY_DATA ?= ../shared/data
 study: venv
-	$(BIN)/nao-gpdm study --out study_output $(STUDY_ARGS)
+	$(BIN)/nao-gpdm study bags/walk_forward bags/lateral_walk bags/hand_wave \
+		--out docs/results/shipped --no-figures $(STUDY_ARGS)
+	$(BIN)/nao-gpdm study $(STUDY_DATA)/webots_nao/Forwards50.motion \
+		$(STUDY_DATA)/webots_nao/SideStepLeft.motion $(STUDY_DATA)/cmu_mocap/07_01.amc \
+		$(STUDY_DATA)/cmu_mocap/07_02.amc --rate 25 \
+		--out docs/results/real --no-figures $(STUDY_ARGS)
 
 lint: venv
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+
+# The core package's type annotations (settings in setup.cfg).
+typecheck: venv
+	$(BIN)/mypy nao_gpdm
 
 format: venv
 	$(BIN)/ruff check --fix .

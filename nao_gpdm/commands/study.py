@@ -3,19 +3,36 @@
 For each motion x reduction x model it fits a (B-)GPDM with the paper's settings
 and writes a report folder: ``report.md`` (tables, rankings, the verdict on the
 paper's claims), ``results.json`` and the paper-style PNG figures. The study
-itself is :mod:`nao_gpdm.study`; this module turns the options into its settings.
+itself is :mod:`nao_gpdm.study`; this module reads the inputs and turns the
+options into its settings.
+
+Inputs are what the trainer takes (bags, ``.mcap`` files, directories holding
+bags, Webots ``.motion`` files played at ``--rate``, ``.csv``/``.npz`` motion
+files) and CMU motion capture, an ``.amc`` file with its ``.asf`` skeleton (its
+joint angles; the root translation is in the skeleton's length units and drifts
+with the walk, so it is left out). Each input's motion kind decides which claims
+it tests: :data:`nao_gpdm.study.KNOWN_KINDS` for the shipped and shared
+recordings, ``--kind NAME=KIND`` for any other (else ``other``).
+
+``results.json`` records how it was made: the command line (every setting
+spelled out, so it reproduces the study), the commit (``git rev-parse --short
+HEAD``) and whether the working tree had uncommitted changes.
 """
 
 from __future__ import annotations
 
 import argparse
+import datetime
 import logging
 import os
+import shlex
+import subprocess
 import sys
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
+    from nao_gpdm.motion import Motion
     from nao_gpdm.study import StudySettings
 
 log = logging.getLogger(__name__)
@@ -48,7 +65,7 @@ def default_inputs() -> list[Path]:
     except FileNotFoundError as exc:
         raise ValueError(
             f"no inputs given and {exc}; or pass bag directories or motion files "
-            "(.npz, .csv, .motion) explicitly"
+            "(.npz, .csv, .motion, .amc) explicitly"
         ) from exc
 
 
@@ -77,6 +94,17 @@ def _models(text: str) -> tuple[str, ...]:
     return _name_list(text, MODEL_NAMES, "model(s)")
 
 
+def _kind_option(text: str) -> tuple[str, str]:
+    from nao_gpdm.study import MOTION_KINDS
+
+    name, sep, kind = text.partition("=")
+    if not sep or not name or kind not in MOTION_KINDS:
+        raise argparse.ArgumentTypeError(
+            f"expected NAME=KIND with KIND one of {', '.join(MOTION_KINDS)}, got {text!r}"
+        )
+    return name, kind
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "study",
@@ -90,8 +118,37 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         nargs="*",
         type=Path,
         metavar="INPUT",
-        help="bag directories or motion files (.npz, .csv, .motion); default: the three "
-        "shipped bags (walk_forward, lateral_walk, hand_wave)",
+        help="bags, .mcap files, directories holding bags, motion files (.motion at --rate, "
+        ".csv, .npz) or CMU .amc files (with --asf); default: the three shipped bags "
+        "(walk_forward, lateral_walk, hand_wave)",
+    )
+    parser.add_argument(
+        "--kind",
+        action="append",
+        type=_kind_option,
+        default=[],
+        metavar="NAME=KIND",
+        help="the motion kind of the input named NAME (bag folder name or file stem): "
+        "walk-forward, side-step, hand-wave or other; it decides which claims the input "
+        "tests. Repeat for several inputs. Default: the shipped and shared recordings' "
+        "known kinds, else other",
+    )
+    parser.add_argument(
+        "--asf",
+        type=Path,
+        default=None,
+        help="ASF skeleton of the .amc inputs (default: the one .asf file beside each)",
+    )
+    parser.add_argument(
+        "--amc-rate",
+        type=float,
+        default=120.0,
+        help="frame rate of the .amc inputs (Hz; default: 120, the CMU capture rate)",
+    )
+    parser.add_argument(
+        "--no-figures",
+        action="store_true",
+        help="write report.md and results.json only (no PNG figures)",
     )
     parser.add_argument(
         "--out",
@@ -173,6 +230,166 @@ def _motion_names(paths: list[Path]) -> list[str]:
     return names
 
 
+def study_inputs(inputs: list[Path]) -> list[Path]:
+    """The inputs as the trainer expands them (a directory of bags is its bags), ``.amc``
+    files kept as they are.
+
+    Raises:
+        ValueError: an input that does not exist or is not a recording.
+    """
+    from nao_gpdm.datasets import expand_inputs
+
+    paths: list[Path] = []
+    for path in inputs:
+        if path.suffix == ".amc":
+            if not path.is_file():
+                raise ValueError(f"{path}: no such motion-capture file")
+            paths.append(path)
+        else:
+            paths.extend(expand_inputs([path]))
+    return paths
+
+
+def _skeleton_for(path: Path, asf: Path | None) -> Path:
+    if asf is not None:
+        return asf
+    candidates = sorted(path.parent.glob("*.asf"))
+    if len(candidates) != 1:
+        found = ", ".join(p.name for p in candidates) or "none"
+        raise ValueError(
+            f"{path}: an .amc file needs its skeleton: pass --asf (.asf files beside it: {found})"
+        )
+    return candidates[0]
+
+
+def read_mocap(path: Path, asf: Path | None, rate_hz: float) -> Motion:
+    """The joint angles of a CMU ``.amc`` file (root translations left out), at ``rate_hz``.
+
+    Raises:
+        ValueError: no skeleton, or a file that does not parse (its line named).
+    """
+    from nao_gpdm.mocap import read_amc, read_asf
+    from nao_gpdm.motion import Motion
+
+    skeleton = read_asf(_skeleton_for(path, asf))
+    motion = read_amc(path, skeleton, rate_hz=rate_hz)
+    keep = [i for i, n in enumerate(motion.joint_names) if not n.startswith("root_t")]
+    return Motion(
+        tuple(motion.joint_names[i] for i in keep),
+        motion.positions[:, keep],
+        motion.times,
+        source=f"{path} (skeleton {skeleton.source}, angles only)",
+    )
+
+
+def load_input(path: Path, args: argparse.Namespace) -> Motion:
+    """One input as a Motion: :func:`nao_gpdm.datasets.load_motion` or :func:`read_mocap`."""
+    from nao_gpdm.datasets import load_motion
+
+    if path.suffix == ".amc":
+        return read_mocap(path, args.asf, args.amc_rate)
+    return load_motion(path, topic=args.topic, rate_hz=args.rate)
+
+
+def motion_kinds(names: list[str], given: list[tuple[str, str]]) -> dict[str, str]:
+    """Each input's kind: ``--kind`` first, then :data:`~nao_gpdm.study.KNOWN_KINDS`, else other.
+
+    Raises:
+        ValueError: a ``--kind`` names no input.
+    """
+    from nao_gpdm.study import known_kind
+
+    chosen = dict(given)
+    unknown = sorted(set(chosen) - set(names))
+    if unknown:
+        raise ValueError(
+            f"--kind names {', '.join(unknown)}, which is not an input (inputs: {', '.join(names)})"
+        )
+    kinds = {}
+    for name in names:
+        kinds[name] = chosen.get(name, known_kind(name))
+        if name not in chosen and kinds[name] == "other":
+            log.info("%s: kind 'other' (not a known recording; pass --kind %s=KIND)", name, name)
+    return kinds
+
+
+def command_line(args: argparse.Namespace, settings: StudySettings) -> str:
+    """The study's command with every setting spelled out: running it reproduces the study."""
+    words = ["nao-gpdm", "study", *map(str, args.inputs), "--out", str(args.out)]
+    for name, kind in args.kind:
+        words += ["--kind", f"{name}={kind}"]
+    words += [
+        "--reductions",
+        ",".join(settings.reductions),
+        "--models",
+        ",".join(settings.models),
+        "--train-frames",
+        str(settings.train_frames),
+        "--iterations",
+        str(settings.n_outer),
+        "--inner",
+        str(settings.n_inner),
+        "--dims",
+        str(settings.n_components),
+        "--steps-ahead",
+        str(settings.k),
+        "--rollout-steps",
+        str(settings.rollout_steps),
+        "--prediction",
+        settings.prediction,
+        "--joints",
+        settings.joints,
+        "--seed",
+        str(settings.seed),
+        "--topic",
+        args.topic,
+        "--rate",
+        f"{args.rate:g}",
+        "--amc-rate",
+        f"{args.amc_rate:g}",
+    ]
+    if args.asf is not None:
+        words += ["--asf", str(args.asf)]
+    if args.jobs is not None:
+        words += ["--jobs", str(args.jobs)]
+    if args.no_figures:
+        words.append("--no-figures")
+    return shlex.join(words)
+
+
+def _git(*words: str) -> str | None:
+    """``git`` in the source tree this package runs from (None when installed, or on error)."""
+    from nao_gpdm.launch import SOURCE_ROOT
+
+    if SOURCE_ROOT is None:
+        return None
+    try:
+        done = subprocess.run(
+            ["git", "-C", str(SOURCE_ROOT), *words],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        )
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return done.stdout.strip()
+
+
+def provenance(args: argparse.Namespace, settings: StudySettings) -> dict[str, Any]:
+    """How the study was made: command line, commit of the source tree (None when the
+    package is installed, not run from a git clone), whether that tree had
+    uncommitted changes to tracked files, and the UTC date."""
+    commit = _git("rev-parse", "--short", "HEAD")
+    status = _git("status", "--porcelain", "--untracked-files=no") if commit else None
+    return {
+        "command": command_line(args, settings),
+        "commit": commit,
+        "dirty": None if status is None else bool(status),
+        "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),
+    }
+
+
 def settings_from_args(args: argparse.Namespace) -> StudySettings:
     """The :class:`~nao_gpdm.study.StudySettings` of the options, checked.
 
@@ -202,26 +419,35 @@ def settings_from_args(args: argparse.Namespace) -> StudySettings:
 
 
 def run(args: argparse.Namespace) -> int:
-    from nao_gpdm.datasets import load_motion
     from nao_gpdm.study import prepare_motion, run_study
 
     if args.jobs is not None and args.jobs < 1:
         raise ValueError(f"--jobs must be >= 1, got {args.jobs}")
     settings = settings_from_args(args)
-    paths = list(args.inputs) or default_inputs()
+    paths = study_inputs(list(args.inputs)) if args.inputs else default_inputs()
+    names = _motion_names(paths)
+    kinds = motion_kinds(names, args.kind)
     motions = []
-    for path, name in zip(paths, _motion_names(paths)):
-        motion = load_motion(path, topic=args.topic, rate_hz=args.rate)
-        motions.append(prepare_motion(motion, name, settings))
+    for path, name in zip(paths, names):
+        motion = load_input(path, args)
+        motions.append(prepare_motion(motion, name, settings, kind=kinds[name]))
         log.info(
-            "%s: %d frames x %d joints from %s",
+            "%s (%s): %d frames x %d channels from %s",
             name,
+            kinds[name],
             motion.n_frames,
             len(motion.joint_names),
             path,
         )
     try:
-        results = run_study(motions, settings, out_dir=args.out, jobs=args.jobs)
+        results = run_study(
+            motions,
+            settings,
+            out_dir=args.out,
+            jobs=args.jobs,
+            provenance=provenance(args, settings),
+            figures=not args.no_figures,
+        )
     except KeyboardInterrupt:
         print("nao-gpdm study: interrupted; no report written", file=sys.stderr)
         return 130
@@ -229,7 +455,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"study: {n_ok} of {len(results['configurations'])} configurations fitted")
     for claim in results["claims"]:
         verdict = {True: "holds", False: "does not hold", None: "not tested"}[claim["holds"]]
-        print(f"  claim {claim['id']}: {verdict}: {claim['claim']}")
+        fraction = claim["wider"]["holds_fraction"]
+        wider = "" if fraction is None else f" (wider rule: {100 * fraction:.0f} % hold)"
+        print(f"  claim {claim['id']}: {verdict}{wider}: {claim['claim']}")
     for failure in results["failed"]:
         print(
             f"  failed: {failure['motion']} {failure['reduction']} {failure['model']}: {failure['error']}"

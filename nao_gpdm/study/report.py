@@ -1,10 +1,13 @@
 """``report.md`` and ``results.json``: the study's results for people and for programs.
 
 :func:`format_report` turns the results of :func:`nao_gpdm.study.run_study` into
-markdown (settings, per motion the contribution rates, metrics, ranking and
-restored angles, then the verdict on each claim with its numbers);
-:func:`write_report_files` writes it beside the JSON (through
-:mod:`nao_gpdm.reporting`, so NaN is ``null`` and a reader never sees half a file).
+markdown: how it was made (command, commit), the verdict on each claim at the
+paper's scope and by the wider rule, per recording, the measured equivalences,
+then per motion the contribution rates beside the paper's, the metrics, the
+prediction skill, the rankings and the restored angles, then each claim's rule
+and numbers, and where the time went. :func:`write_report_files` writes it beside
+the JSON (through :mod:`nao_gpdm.reporting`, so NaN is ``null`` and a reader never
+sees half a file).
 """
 
 from __future__ import annotations
@@ -15,10 +18,16 @@ from pathlib import Path
 from typing import Any
 
 from nao_gpdm.reporting import format_duration, write_json, write_text
+from nao_gpdm.study.claims import describe_item
 from nao_gpdm.study.figures import joints_figure_name, latent_grid_name
+from nao_gpdm.study.paper import PAPER_TABLES, compare_rates
 from nao_gpdm.study.settings import MODEL_LABELS, configuration_label, reduction_label
 
 __all__ = ["format_report", "write_report_files"]
+
+#: Failing comparisons listed per claim in the report (all are in results.json).
+MAX_LISTED = 12
+_VERDICT = {True: "holds", False: "does not hold", None: "not tested"}
 
 
 def write_report_files(out_dir: Path, results: Mapping[str, Any]) -> list[Path]:
@@ -53,11 +62,172 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
     return lines
 
 
+def _model(name: str) -> str:
+    return MODEL_LABELS.get(name, name)
+
+
+# -- the top: how it was made, verdicts ----------------------------------------------------------
+
+
+def _provenance_section(results: Mapping[str, Any]) -> list[str]:
+    made = results.get("provenance") or {}
+    lines = []
+    if made.get("command"):
+        lines += ["Made by", "", f"    {made['command']}", ""]
+    facts = []
+    if made.get("commit"):
+        dirty = made.get("dirty")
+        facts.append(
+            f"at commit {made['commit']}"
+            + (" with uncommitted changes in the working tree" if dirty else "")
+        )
+    if made.get("date"):
+        facts.append(f"on {made['date']}")
+    if facts:
+        text = " ".join(facts)
+        lines += [text[0].upper() + text[1:] + ".", ""]
+    if made.get("note"):
+        lines += [made["note"], ""]
+    return lines
+
+
+def _settings_line(results: Mapping[str, Any]) -> str:
+    s = results["settings"]
+    return (
+        f"Settings: at most {s['train_frames']} training frames (the first half of a shorter "
+        f"recording), {s['n_components']}-D latent, I = {s['I']}, L = {s['L']}, seed "
+        f"{s['seed']}, {s['k']}-step prediction on the held-out frames ({s['prediction']} "
+        f"predictions), {s['rollout_steps']}-step rollout from the last training latent (its "
+        f"last quarter judged); reductions {', '.join(s['reductions'])}; models "
+        f"{', '.join(s['models'])}; {s['jobs']} worker(s)."
+    )
+
+
+def _verdict_section(results: Mapping[str, Any]) -> list[str]:
+    rows = []
+    for claim in results["claims"]:
+        wider = claim["wider"]
+        fraction = wider["holds_fraction"]
+        rows.append(
+            [
+                str(claim["id"]),
+                claim["claim"],
+                claim["source"],
+                f"**{_VERDICT[claim['holds']]}**",
+                "n/a"
+                if fraction is None
+                else f"{wider['n_holding']} of {wider['n_items']} ({100 * fraction:.0f} %)",
+            ]
+        )
+    lines = [
+        "Each claim is judged at the paper's scope (the figures, models and motion kinds the "
+        "paper shows it on); the wider rule applies it to every recording and model studied "
+        "and gives the fraction of its comparisons that hold. The rules are stated in full "
+        "under 'The claims in detail'.",
+        "",
+        *_table(["#", "claim", "paper", "paper's scope", "wider rule holds in"], rows),
+        "",
+    ]
+    motions = results["motions"]
+    header = ["recording", "kind", *(str(c["id"]) for c in results["claims"])]
+    per_recording = []
+    for motion in motions:
+        cells = []
+        for claim in results["claims"]:
+            verdict = claim["per_motion"].get(motion["name"])
+            cells.append("-" if verdict is None else _VERDICT[verdict])
+        per_recording.append([motion["name"], motion.get("kind", "other"), *cells])
+    lines += [
+        "Per recording, at the paper's scope ('-': the claim is not about this kind of motion "
+        "or the study lacks what it compares):",
+        "",
+        *_table(header, per_recording),
+        "",
+    ]
+    return lines
+
+
+def _equivalence_section(results: Mapping[str, Any]) -> list[str]:
+    lines = [
+        "Compared on the fits' own starting points (each reduction's projection, centred and "
+        "whitened). Canonical correlations do not depend on a rotation of the latent, to "
+        "which the GPDM is indifferent (isotropic kernels and prior). Linear kernel PCA "
+        "starts from PCA's latent, so its fit is PCA's fit computed twice: how far the two "
+        "end apart is the fit's own numerical noise, and a smoothness difference of that "
+        "size between two reductions says nothing about them.",
+        "",
+    ]
+    rows = []
+    for motion in results["motions"]:
+        entry = results.get("equivalences", {}).get(motion["name"])
+        if not entry:
+            continue
+        for twin, comparison in entry.get("pca", {}).items():
+            if twin != "linear" and not comparison["equal"]:
+                continue
+            fits = [f for f in entry.get("fits", []) if f["reduction"] == twin]
+            fit_text = "; ".join(
+                f"{_model(f['model'])} fits end with latents {f['max_abs_latent_difference']:.1e} "
+                f"apart, objectives sharing {_fmt(f['objective_digits'], 2)} digits, smoothness "
+                f"{_percent(f.get('smoothness_relative_difference'))} % apart"
+                for f in fits
+            )
+            rows.append(
+                [
+                    motion["name"],
+                    f"PCA / {reduction_label(twin)}",
+                    ", ".join(f"{c:.5f}" for c in comparison["correlations"]),
+                    ", ".join(f"{c:.5f}" for c in comparison["canonical_correlations"]),
+                    ("equal" if comparison["equal"] else "not equal")
+                    + f": largest difference {comparison['max_abs_difference']:.1e}"
+                    + (f" ({fit_text})" if fit_text else ""),
+                ]
+            )
+        for combined, near in entry.get("combined", {}).items():
+            best = near["against"][near["nearest"]]
+            others = ", ".join(
+                f"{reduction_label(k)} {v['min_canonical_correlation']:.3f}"
+                for k, v in near["against"].items()
+                if k != near["nearest"]
+            )
+            rows.append(
+                [
+                    motion["name"],
+                    f"{reduction_label(combined)} / {reduction_label(near['nearest'])} (nearest)",
+                    ", ".join(f"{c:.5f}" for c in best["correlations"]),
+                    ", ".join(f"{c:.5f}" for c in best["canonical_correlations"]),
+                    ("nearly the same" if near["near"] else "different")
+                    + f"; the others' smallest canonical correlation: {others}",
+                ]
+            )
+        for name, error in entry.get("errors", {}).items():
+            rows.append([motion["name"], reduction_label(name), "n/a", "n/a", f"failed: {error}"])
+    if not rows:
+        return [*lines, "No PCA or kernel PCA pair in this study.", ""]
+    return [
+        *lines,
+        *_table(
+            [
+                "recording",
+                "pair",
+                "per-dimension |correlation|",
+                "canonical correlations",
+                "verdict",
+            ],
+            rows,
+        ),
+        "",
+    ]
+
+
+# -- per motion ------------------------------------------------------------------------------------
+
+
 def _contribution_section(results: Mapping[str, Any], motion: str) -> list[str]:
     tables = results["contribution"][motion]
     names = [n for n, t in tables.items() if t.get("applicable")]
     if not names:
-        return ["No eigenvalue-based reduction in this study."]
+        return ["No eigenvalue-based reduction in this study.", ""]
     dims = results["settings"]["contribution_dims"]
     rows = []
     for d in range(dims):
@@ -73,6 +243,31 @@ def _contribution_section(results: Mapping[str, Any], motion: str) -> list[str]:
         *_table(["dims", *(reduction_label(n) for n in names)], rows),
         "",
     ]
+    compared = [n for n in names if n in PAPER_TABLES and "rates" in tables[n]]
+    if compared:
+        comparisons = {n: compare_rates(n, tables[n]["rates"]) for n in compared}
+        paper_rows = []
+        for d in range(len(next(iter(comparisons.values())))):
+            row = [f"{d + 1}-D"]
+            for name in compared:
+                entry = comparisons[name][d]
+                if entry["ours"] is None:
+                    row.append(f"n/a ({entry['paper']:.2f})")
+                else:
+                    row.append(
+                        f"{entry['ours']:.2f} ({entry['paper']:.2f}, {entry['difference']:+.2f})"
+                    )
+            paper_rows.append(row)
+        lines += [
+            "Beside the paper's Tables 1 and 2 (its walk-forward recording): ours (paper's, "
+            "ours - paper in percentage points).",
+            "",
+            *_table(
+                ["dims", *(f"{reduction_label(n)} ({PAPER_TABLES[n]})" for n in compared)],
+                paper_rows,
+            ),
+            "",
+        ]
     negatives = []
     for name in names:
         table = tables[name]
@@ -110,7 +305,6 @@ def _metrics_section(results: Mapping[str, Any], motion: str) -> list[str]:
         "evaluations",
     ]
     rows = []
-    baseline = None
     for c in results["configurations"]:
         if c["motion"] != motion:
             continue
@@ -118,9 +312,6 @@ def _metrics_section(results: Mapping[str, Any], motion: str) -> list[str]:
             rows.append([c["label"], "FAILED", *([""] * (len(header) - 2))])
             continue
         s = c["summary"]
-        prediction = c["metrics"].get("prediction") or {}
-        if baseline is None and "baseline_last_pose_rmse" in prediction:
-            baseline = prediction
         rows.append(
             [
                 c["label"],
@@ -138,38 +329,83 @@ def _metrics_section(results: Mapping[str, Any], motion: str) -> list[str]:
                 str(s["evaluations"]),
             ]
         )
-    lines = _table(header, rows)
-    if baseline is not None:
-        lines += [
-            "",
-            f"Baselines on the same held-out frames: last pose 1-step "
-            f"{_fmt(baseline['baseline_last_pose_rmse'])}, {k}-step "
-            f"{_fmt(baseline['baseline_last_pose_kstep_rmse'])} rad; PCA-3 AR(1) 1-step "
-            f"{_fmt(baseline['baseline_ar1_pca3_rmse'])}, {k}-step "
-            f"{_fmt(baseline['baseline_ar1_pca3_kstep_rmse'])} rad.",
-        ]
-    return lines
+    return _table(header, rows)
+
+
+def _skill_section(results: Mapping[str, Any], motion: str) -> list[str]:
+    rows: list[list[str]] = []
+    baselines: Mapping[str, Mapping[str, Any]] = {}
+    horizons: list[str] = []
+    for c in results["configurations"]:
+        if c["motion"] != motion or c["status"] != "ok":
+            continue
+        prediction = c["metrics"].get("prediction") or {}
+        table = prediction.get("horizons") or {}
+        if not table:
+            continue
+        if not baselines:
+            baselines, horizons = table, list(table)
+        rows.append([c["label"], *(_fmt(table[h].get("skill"), 3) for h in horizons)])
+    if not rows:
+        return ["No held-out frames to predict (or every prediction failed).", ""]
+    names = [n for n in baselines[horizons[0]] if n not in ("model", "skill")]
+    baseline_rows = [
+        [name.replace("_", " "), *(_fmt(baselines[h][name], 3) for h in horizons)] for name in names
+    ]
+    return [
+        "Skill = the model's joint-space RMSE on the held-out frames over the best simple "
+        "predictor's at the same horizon (METHOD.md section 4: last pose, constant velocity, "
+        "ridge AR(p), PCA-3 AR(1), each fitted on the training frames): below 1 the model "
+        "beats every one of them.",
+        "",
+        *_table(["configuration", *(f"skill {h}" for h in horizons)], rows),
+        "",
+        "The simple predictors' RMSE (rad) on the same frames:",
+        "",
+        *_table(["predictor", *(f"{h} steps" for h in horizons)], baseline_rows),
+        "",
+    ]
+
+
+def _ranking_table(ranking: Sequence[Mapping[str, Any]], with_values: bool) -> list[str]:
+    used = list(ranking[0]["ranks"])
+    rows = []
+    for r in ranking:
+        cells = [f"{r['ranks'][m]:g}" for m in used]
+        if with_values:
+            cells = [f"{_fmt(r['values'][m], 3)} ({r['ranks'][m]:g})" for m in used]
+        rows.append(
+            [
+                str(r["place"]),
+                configuration_label(r["reduction"], r["model"]),
+                f"{r['mean_rank']:.2f}",
+                *cells,
+            ]
+        )
+    return _table(["place", "configuration", "mean rank", *used], rows)
 
 
 def _ranking_section(results: Mapping[str, Any], motion: str) -> list[str]:
     ranking = results["rankings"].get(motion, [])
     if not ranking:
-        return ["No configuration fitted."]
-    used = list(ranking[0]["ranks"])
-    rows = [
-        [
-            str(r["place"]),
-            configuration_label(r["reduction"], r["model"]),
-            f"{r['mean_rank']:.2f}",
-            *(f"{r['ranks'][m]:g}" for m in used),
-        ]
-        for r in ranking
-    ]
-    return [
-        f"Mean rank over {', '.join(used)} (1 = best on each; ties share the average rank).",
+        return ["No configuration fitted.", ""]
+    lines = [
+        f"Overall: mean rank over {', '.join(ranking[0]['ranks'])} (1 = best on each; ties "
+        "share the average rank; NaN ranks last).",
         "",
-        *_table(["place", "configuration", "mean rank", *used], rows),
+        *_ranking_table(ranking, with_values=False),
+        "",
     ]
+    prediction = (results.get("prediction_rankings") or {}).get(motion, [])
+    if prediction and prediction[0]["ranks"]:
+        lines += [
+            "By prediction: which configuration predicts the held-out frames best, by its "
+            "skill (value, rank).",
+            "",
+            *_ranking_table(prediction, with_values=True),
+            "",
+        ]
+    return lines
 
 
 def _restoration_section(results: Mapping[str, Any], motion: str) -> list[str]:
@@ -182,6 +418,7 @@ def _restoration_section(results: Mapping[str, Any], motion: str) -> list[str]:
             _fmt(v["rmse"], 3),
             _fmt(v["range"], 3),
             _percent(v["rmse_to_range"]),
+            _fmt(v["noise"], 3),
             _fmt(v["roughness_ratio"], 3),
             _fmt(v["range_ratio"], 3),
         ]
@@ -189,7 +426,8 @@ def _restoration_section(results: Mapping[str, Any], motion: str) -> list[str]:
     ]
     label = configuration_label(check["reduction"], check["model"])
     return [
-        f"Restored vs recorded training angles ({label}; the paper's Fig. 16):",
+        f"Restored vs recorded training angles ({label}; the paper's Fig. 16). The reference "
+        "is the recording smoothed at its own noise level (claim 7).",
         "",
         *_table(
             [
@@ -197,126 +435,181 @@ def _restoration_section(results: Mapping[str, Any], motion: str) -> list[str]:
                 "RMSE (rad)",
                 "recorded range (rad)",
                 "RMSE / range (%)",
-                "roughness restored/recorded",
-                "range ratio",
+                "noise (rad)",
+                "roughness restored/reference",
+                "range restored/reference",
             ],
             rows,
         ),
+        "",
+        f"Follows: {_fmt(check['follows'])}; smoother: {_fmt(check['smoother'])}; reduced "
+        f"range: {_fmt(check['reduced_range'])}.",
+        "",
     ]
+
+
+# -- the claims in detail -----------------------------------------------------------------------
+
+
+def _joint_list(names: Sequence[str], limit: int = 6) -> str:
+    """The names, or their count when there are more than ``limit`` (motion capture)."""
+    return ", ".join(names) if len(names) <= limit else f"{len(names)} joints"
+
+
+def _mark(item: Mapping[str, Any]) -> str:
+    return {True: "holds", False: "does not hold", None: "reported"}[item["holds"]]
+
+
+def _item_numbers(claim_id: int, item: Mapping[str, Any], joints: Sequence[str] = ()) -> str:
+    """The compared numbers of one comparison (claim 7: over the judged ``joints``)."""
+    if item.get("excluded"):
+        reasons = "; ".join(
+            f"{configuration_label(e['reduction'], e['model']) if e['model'] != '-' else reduction_label(e['reduction'])}: {e['reason']}"
+            for e in item["excluded"]
+        )
+        return f"excluded ({reasons})"
+    if claim_id == 1:
+        text = f"2-D {_percent(item['rate_2d'])} %, 3-D {_percent(item['rate_3d'])} %"
+        if "paper_3d" in item:
+            text += f" (paper: {_percent(item['paper_2d'])} %, {_percent(item['paper_3d'])} %)"
+        return text
+    if claim_id in (2, 3):
+        base = "pca" if claim_id == 2 else "autoencoder"
+        kernels = ", ".join(f"{reduction_label(k)} {_fmt(v)}" for k, v in item["kpca"].items())
+        return (
+            f"{reduction_label(base)} {_fmt(item[base])} vs kPCA median "
+            f"{_fmt(item['kpca_median'])} ({kernels})"
+        )
+    if claim_id == 4:
+        against = ", ".join(f"{reduction_label(k)} {_fmt(item[k])}" for k in item["against"])
+        return f"RBF {_fmt(item['rbf'])}, tanh {_fmt(item['tanh'])} vs {against}"
+    if claim_id == 5:
+        text = f"crowding RBF {_fmt(item['rbf'], 3)} vs {reduction_label(item['set'])} "
+        text += _fmt(item[item["set"]], 3)
+        if "tanh" in item:
+            text += f" (tanh {_fmt(item['tanh'], 3)})"
+        if item["rbf"] == 0:
+            text += "; RBF is not crowded, nothing to reduce"
+        return text
+    if claim_id == 6:
+        return f"GPDM {_fmt(item['gpdm'])} vs B-GPDM {_fmt(item['bgpdm'])}"
+    return (
+        f"largest RMSE/range {_percent(item['worst_rmse_to_range'])} % (follows: "
+        f"{_fmt(item['follows'])}); largest roughness restored/reference "
+        f"{_fmt(item['worst_roughness_ratio'], 3)} (smoother: {_fmt(item['smoother'])}); "
+        f"smallest range restored/reference {_fmt(item['least_range_ratio'], 3)} (reduced "
+        f"range: {_fmt(item['reduced_range'])})"
+        + (f" over {_joint_list(joints)}" if joints else "")
+    )
 
 
 def _claims_section(results: Mapping[str, Any]) -> list[str]:
     lines = []
     for claim in results["claims"]:
-        verdict = {True: "holds", False: "does not hold", None: "not tested"}[claim["holds"]]
-        lines += [f"### Claim {claim['id']}: {verdict}", "", f"> {claim['claim']}", ""]
-        lines += [f"Rule: {claim['rule']}", ""]
+        number = claim["id"]
+        lines += [
+            f"### Claim {number}: {_VERDICT[claim['holds']]} at the paper's scope",
+            "",
+            f"> {claim['claim']} ({claim['source']})",
+            "",
+            f"Rule at the paper's scope: {claim['rule']}",
+            "",
+        ]
         if claim["holds"] is None:
             lines += [f"Not tested: {claim['reason']}.", ""]
-            continue
-        lines += _claim_numbers(claim)
-        lines.append("")
+        for item in claim["numbers"]:
+            judged = list(results["restoration"].get(item["motion"], {}).get("judged_joints", {}))
+            numbers = _item_numbers(number, item, judged if number == 7 else ())
+            lines.append(f"- {describe_item(number, item)}: {numbers} ({_mark(item)})")
+        if claim["numbers"]:
+            lines.append("")
+        wider = claim["wider"]
+        lines += [f"Wider rule: {wider['rule']}", ""]
+        if wider["holds_fraction"] is None:
+            lines += ["Nothing to compare.", ""]
+        else:
+            lines += [
+                f"Holds in {wider['n_holding']} of {wider['n_items']} comparisons "
+                f"({100 * wider['holds_fraction']:.0f} %)."
+                + (" Failing:" if wider["failing"] else ""),
+                "",
+            ]
+            failing = wider["failing"]
+            for item in failing[:MAX_LISTED]:
+                lines.append(f"- {describe_item(number, item)}: {_item_numbers(number, item)}")
+            if len(failing) > MAX_LISTED:
+                lines.append(f"- and {len(failing) - MAX_LISTED} more (results.json)")
+            if failing:
+                lines.append("")
+        if claim["excluded"]:
+            lines += ["Excluded (counted as 'does not hold'):", ""]
+            lines += [
+                f"- {e['motion']} "
+                + (
+                    configuration_label(e["reduction"], e["model"])
+                    if e["model"] != "-"
+                    else reduction_label(e["reduction"])
+                )
+                + f": {e['reason']}"
+                for e in claim["excluded"]
+            ]
+            lines.append("")
+        if claim["notes"]:
+            lines += ["Notes:", "", *(f"- {note}" for note in claim["notes"]), ""]
     return lines
 
 
-def _claim_numbers(claim: Mapping[str, Any]) -> list[str]:
-    items = claim["numbers"]
-    number = claim["id"]
-
-    def mark(item: Mapping[str, Any]) -> str:
-        return {True: "holds", False: "does not hold", None: "reported"}[item["holds"]]
-
-    lines = []
-    if number == 1:
-        for item in items:
-            lines.append(
-                f"- {item['motion']}, {reduction_label(item['kernel'])}: 2-D "
-                f"{_percent(item['rate_2d'])} %, 3-D {_percent(item['rate_3d'])} % ({mark(item)})"
-            )
-    elif number in (2, 3):
-        base = "pca" if number == 2 else "autoencoder"
-        for item in items:
-            kernels = ", ".join(f"{k} {_fmt(v)}" for k, v in item["kpca"].items())
-            lines.append(
-                f"- {item['motion']}, {MODEL_LABELS[item['model']]}: {reduction_label(base)} "
-                f"{_fmt(item[base])} vs kPCA median {_fmt(item['kpca_median'])} ({kernels}) "
-                f"({mark(item)})"
-            )
-    elif number == 4:
-        for item in items:
-            lines.append(
-                f"- {item['motion']}, {MODEL_LABELS[item['model']]}: RBF {_fmt(item['rbf'])}, "
-                f"tanh {_fmt(item['tanh'])} vs linear {_fmt(item['linear'])}, polynomial "
-                f"{_fmt(item['polynomial'])} ({mark(item)})"
-            )
-    elif number == 5:
-        for item in items:
-            lines.append(
-                f"- {item['motion']}, {MODEL_LABELS[item['model']]}: crowding RBF "
-                f"{_fmt(item['rbf'], 3)} vs RBF-HT A {_fmt(item['rbf_ht_a'], 3)} "
-                f"(RBF-HT B {_fmt(item['rbf_ht_b'], 3)}) ({mark(item)})"
-            )
-    elif number == 6:
-        for item in items:
-            lines.append(
-                f"- {item['motion']}, {reduction_label(item['reduction'])}: GPDM "
-                f"{_fmt(item['gpdm'])} vs B-GPDM {_fmt(item['bgpdm'])} ({mark(item)})"
-            )
-        lines.append(
-            f"- B-GPDM is smoother in {claim['fraction_holding']:.0%} of the {len(items)} pairs."
-        )
-    elif number == 7:
-        for item in items:
-            joints = item["judged_joints"]
-            worst_rmse = max(v["rmse_to_range"] for v in joints.values())
-            worst_rough = max(v["roughness_ratio"] for v in joints.values())
-            shrunk = item["joints_with_reduced_range"]
-            lines.append(
-                f"- {item['motion']} ({configuration_label(item['reduction'], item['model'])}): "
-                f"largest RMSE/range {_percent(worst_rmse)} % over {', '.join(joints)} "
-                f"(follows: {_fmt(item['follows'])}); largest roughness ratio "
-                f"{_fmt(worst_rough, 3)} (smoother: {_fmt(item['smoother'])}); "
-                f"{len(shrunk)} moving joints with range ratio < 1"
-                + (
-                    f", smallest {min(shrunk, key=shrunk.get)} {_fmt(min(shrunk.values()), 3)}"
-                    if shrunk
-                    else ""
-                )
-                + f" ({mark(item)})"
-            )
+def _timing_section(results: Mapping[str, Any]) -> list[str]:
+    timing = results.get("timing")
+    if not timing:
+        return []
+    steps = [
+        ("contribution_s", "contribution tables"),
+        ("equivalence_s", "initial latents and equivalences"),
+        ("noise_reference_s", "noise-matched references"),
+        ("configurations_s", "fits and scoring (the pool)"),
+        ("figures_s", "figures"),
+    ]
+    rows = [[words, format_duration(timing[key])] for key, words in steps if key in timing]
+    busy = timing["worker_busy_s_summed"]
+    lines = [
+        *_table(["step", "wall time"], rows),
+        "",
+        f"In the pool, {timing['workers']} worker(s) were busy {format_duration(busy)} in all "
+        f"({_percent(timing['pool_utilisation'])} % of the pool's wall time x workers): fitting "
+        f"{format_duration(timing['fit_s_summed'])} ({_percent(timing['fit_fraction_of_busy'])} "
+        f"%), scoring {format_duration(timing['scoring_s_summed'])}. The workers' CPU time was "
+        f"{format_duration(timing['worker_cpu_s_summed'])} ({_percent(timing['cpu_per_busy'])} % "
+        "of their wall time: the rest they waited for a core the machine's other work held), "
+        f"so on an idle machine with {timing['workers']} core(s) this study would take about "
+        f"{format_duration(timing['idle_machine_estimate_s'])}.",
+        "",
+    ]
     return lines
 
 
 def format_report(results: Mapping[str, Any]) -> str:
-    """``report.md``: settings, per-motion tables and ranking, the claims, failures."""
-    s = results["settings"]
+    """``report.md``: provenance, verdicts, equivalences, per-motion tables, claims, time."""
     lines = [
         "# Kernel study: PCA, auto-encoder and kernel PCA initialisations of GPDM / B-GPDM",
         "",
+        *_provenance_section(results),
         "Measured with METHOD.md section 4 (smoothness: mean |second difference|^2 over mean "
         "|step|^2 of the latent trajectory, lower is smoother; crowding: fraction of latent "
         "points with a point > 5 frames away closer than the median step while the poses "
         "differ by > 3 median pose steps; detached: fraction of steps > 3 median steps).",
         "",
-        f"Settings: {s['train_frames']} training frames, {s['n_components']}-D latent, "
-        f"I = {s['I']}, L = {s['L']}, seed {s['seed']}, {s['k']}-step prediction on the "
-        f"held-out frames ({s['prediction']} predictions), {s['rollout_steps']}-step rollout "
-        "from the last training latent (its last quarter judged); "
-        f"reductions {', '.join(s['reductions'])}; models {', '.join(s['models'])}; "
-        f"{s['jobs']} worker(s).",
+        _settings_line(results),
     ]
     if "wall_time_s" in results:
         lines.append(f"Wall time: {format_duration(results['wall_time_s'])}.")
-    lines += ["", "## Verdict on the paper's claims", ""]
-    for claim in results["claims"]:
-        verdict = {True: "holds", False: "does NOT hold", None: "not tested"}[claim["holds"]]
-        lines.append(f"{claim['id']}. {claim['claim']} **{verdict}**")
-    lines.append("")
+    lines += ["", "## Verdict on the paper's claims", "", *_verdict_section(results)]
+    lines += ["## Equivalences, measured", "", *_equivalence_section(results)]
     figures = set(results.get("figures", []))
     for motion in results["motions"]:
         name = motion["name"]
         lines += [
-            f"## {name}",
+            f"## {name} ({motion.get('kind', 'other')})",
             "",
             f"Source {motion['source']}: {motion['frames']} frames at {motion['rate_hz']:.4g} Hz, "
             f"{len(motion['joints'])} joints ({motion['train_frames']} training, "
@@ -335,14 +628,16 @@ def format_report(results: Mapping[str, Any]) -> str:
             "",
             *_metrics_section(results, name),
             "",
+            "### Prediction skill",
+            "",
+            *_skill_section(results, name),
             "### Ranking",
             "",
             *_ranking_section(results, name),
-            "",
         ]
         restoration = _restoration_section(results, name)
         if restoration:
-            lines += ["### Restored angles", "", *restoration, ""]
+            lines += ["### Restored angles", "", *restoration]
         for figure, caption in (
             (latent_grid_name(name), "latent trajectories (Figs. 6-15)"),
             (joints_figure_name(name), "recorded vs restored angles (Fig. 16)"),
@@ -350,6 +645,9 @@ def format_report(results: Mapping[str, Any]) -> str:
             if figure in figures:
                 lines += [f"![{name}: {caption}]({figure})", ""]
     lines += ["## The claims in detail", "", *_claims_section(results)]
+    timing = _timing_section(results)
+    if timing:
+        lines += ["## Where the time went", "", *timing]
     failed = results.get("failed", [])
     lines += ["## Failed configurations", ""]
     if failed:

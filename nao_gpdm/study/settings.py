@@ -1,9 +1,14 @@
-"""What the study fits and on which frames: settings, motions, names for people.
+"""What the study fits and on which frames: settings, motions, kinds, names for people.
 
 :class:`StudySettings` holds the paper's fitting settings (500 frames, 3-D, I=50,
-L=10), :class:`StudyMotion` one motion split into training and held-out frames
-(:func:`prepare_motion`); the labels turn reduction and model names into the
-words the report and the figures use.
+L=10), :class:`StudyMotion` one motion of a stated kind (:data:`MOTION_KINDS`)
+split into training and held-out frames (:func:`prepare_motion`); the labels turn
+reduction and model names into the words the report and the figures use.
+
+A claim is tested on the recordings of the kinds the paper shows it on, so a
+recording's kind is said, never guessed from its name: :data:`KNOWN_KINDS` names
+the kind of the shipped bags and of the shared real recordings (exact names),
+``nao-gpdm study --kind NAME=KIND`` any other; the rest are ``other``.
 """
 
 from __future__ import annotations
@@ -11,6 +16,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -25,15 +31,44 @@ from nao_gpdm.validation import check_choice, check_int
 log = logging.getLogger(__name__)
 
 __all__ = [
+    "KNOWN_KINDS",
+    "MIN_TRAIN_FRAMES",
     "MODEL_LABELS",
     "MODEL_NAMES",
+    "MOTION_KINDS",
+    "PAPER_KINDS",
     "REDUCTION_LABELS",
     "StudyMotion",
     "StudySettings",
+    "check_kind",
     "configuration_label",
+    "known_kind",
     "prepare_motion",
     "reduction_label",
 ]
+
+#: What a recording shows, as the claims need it: the paper's three motions and the rest.
+MOTION_KINDS: tuple[str, ...] = ("walk-forward", "side-step", "hand-wave", "other")
+#: The kinds the paper fits (its Figs. 6-15 show one panel each).
+PAPER_KINDS: tuple[str, ...] = ("walk-forward", "side-step", "hand-wave")
+#: Kinds of the recordings this project ships or shares, by their exact name in a
+#: study (bag folder name or file stem): the shipped bags (``bags/``), the shared
+#: Webots motions and the CMU subject 07 walks (``../shared/data``).
+KNOWN_KINDS: Mapping[str, str] = MappingProxyType(
+    {
+        "walk_forward": "walk-forward",
+        "lateral_walk": "side-step",
+        "hand_wave": "hand-wave",
+        "Forwards50": "walk-forward",
+        "SideStepLeft": "side-step",
+        "HandWave": "hand-wave",
+        "07_01": "walk-forward",
+        "07_02": "walk-forward",
+    }
+)
+#: Fewest training frames a motion may have (after :func:`prepare_motion` halves a
+#: short one): below this the latent metrics (medians of steps) mean little.
+MIN_TRAIN_FRAMES = 20
 
 MODEL_NAMES: tuple[str, ...] = ("gpdm", "bgpdm")
 MODEL_LABELS: Mapping[str, str] = {"gpdm": "GPDM", "bgpdm": "B-GPDM"}
@@ -59,6 +94,20 @@ def configuration_label(reduction: str, model: str) -> str:
     return f"{reduction_label(reduction)} / {MODEL_LABELS.get(model, model)}"
 
 
+def check_kind(kind: str) -> str:
+    """``kind`` if it is one of :data:`MOTION_KINDS`.
+
+    Raises:
+        ParameterError: another kind (``field`` is ``kind``).
+    """
+    return check_choice("kind", kind, MOTION_KINDS)
+
+
+def known_kind(name: str) -> str:
+    """The kind :data:`KNOWN_KINDS` gives ``name`` (exactly), else ``"other"``."""
+    return KNOWN_KINDS.get(name, "other")
+
+
 def _check_names(field_name: str, values: tuple[str, ...], allowed: tuple[str, ...]) -> None:
     if not values:
         raise ParameterError(field_name, f"none selected; choose from {', '.join(allowed)}")
@@ -76,7 +125,8 @@ class StudySettings:
     Attributes:
         reductions: the reductions to study (:data:`nao_gpdm.reduction.REDUCTION_NAMES`).
         models: ``gpdm`` and/or ``bgpdm`` (:data:`MODEL_NAMES`).
-        train_frames: the first frames of each motion, fitted; the rest are held out.
+        train_frames: the first frames of each motion, fitted (at most half of it,
+            :func:`prepare_motion`); the rest are held out.
         n_components: the latent dimension.
         n_outer, n_inner: the paper's I (outer iterations) and L (optimiser steps each).
         seed: seed of the auto-encoder.
@@ -150,13 +200,14 @@ class StudySettings:
 
 @dataclass
 class StudyMotion:
-    """One motion as the study uses it: the first ``train_frames`` to fit, the rest held out.
+    """One motion as the study uses it: its first frames to fit, the rest held out.
 
     Attributes:
         name: the motion's name in the report (unique in a study).
         source: where it was read from.
+        kind: what it shows (:data:`MOTION_KINDS`): which claims it tests.
         joint_names: the studied joints (those that move in the training frames).
-        train: ``(train_frames, n_joints)`` training poses.
+        train: ``(n_train, n_joints)`` training poses.
         test: ``(n_held_out, n_joints)`` held-out poses, or None when there are not
             more than ``k`` of them.
         rate_hz: the sampling rate.
@@ -172,11 +223,13 @@ class StudyMotion:
     rate_hz: float
     n_frames: int
     dropped_joints: tuple[str, ...] = field(default=())
+    kind: str = "other"
 
     def to_dict(self) -> dict[str, Any]:
         """The motion as ``results.json`` records it (no poses)."""
         return {
             "name": self.name,
+            "kind": self.kind,
             "source": self.source,
             "frames": self.n_frames,
             "train_frames": int(len(self.train)),
@@ -187,27 +240,54 @@ class StudyMotion:
         }
 
 
-def prepare_motion(motion: Motion, name: str, settings: StudySettings) -> StudyMotion:
+def _study_joints(motion: Motion, spec: str) -> tuple[str, ...]:
+    """:func:`~nao_gpdm.datasets.select_joints`, but ``"default"`` on a recording without
+    any NAO joint (motion capture) means all its channels."""
+    names = select_joints(motion, spec)
+    if spec == "default" and not names:
+        log.info("%s names none of the NAO joints: studying all its channels", motion.source)
+        return tuple(motion.joint_names)
+    return names
+
+
+def prepare_motion(
+    motion: Motion, name: str, settings: StudySettings, kind: str = "other"
+) -> StudyMotion:
     """Select the joints (dropping those that do not move in the training frames) and split.
 
-    A joint moves by :func:`nao_gpdm.datasets.moving_joints` (the rule training uses).
+    The first ``min(settings.train_frames, n_frames // 2)`` frames are fitted: the
+    paper's 500 of 1000, and the first half of a shorter recording (a Webots walk is
+    170 frames at 25 Hz), so that every motion keeps held-out frames. A joint moves by
+    :func:`nao_gpdm.datasets.moving_joints` (the rule training uses). ``"default"``
+    joints on a recording with no NAO joint are all its channels.
 
     The held-out part is kept only if it is longer than ``settings.k`` frames
     (k-step prediction needs that); otherwise ``test`` is None and the study
     reports no prediction errors for this motion.
 
     Raises:
-        DataError: the motion has fewer than ``settings.train_frames`` frames, or
-            fewer than two of its selected joints move in them.
+        ParameterError: ``kind`` is not one of :data:`MOTION_KINDS`.
+        DataError: fewer than :data:`MIN_TRAIN_FRAMES` training frames (a motion
+            shorter than twice that), or fewer than two selected joints move in them.
     """
-    joint_names = select_joints(motion, settings.joints)
+    check_kind(kind)
+    joint_names = _study_joints(motion, settings.joints)
     poses = motion.select(joint_names)
-    if poses.shape[0] < settings.train_frames:
+    n_train = min(settings.train_frames, poses.shape[0] // 2)
+    if n_train < max(MIN_TRAIN_FRAMES, settings.n_components + 1):
         raise DataError(
-            f"{name} ({motion.source}): {poses.shape[0]} frames, fewer than the "
-            f"{settings.train_frames} training frames; pass a smaller --train-frames"
+            f"{name} ({motion.source}): {poses.shape[0]} frames, too short to study: the "
+            f"first half ({n_train} frames) is fitted and needs at least {MIN_TRAIN_FRAMES}"
         )
-    moving = moving_joints(poses[: settings.train_frames])
+    if n_train < settings.train_frames:
+        log.info(
+            "%s: %d frames, so its first half (%d frames) is fitted instead of %d",
+            name,
+            poses.shape[0],
+            n_train,
+            settings.train_frames,
+        )
+    moving = moving_joints(poses[:n_train])
     dropped = tuple(n for n, m in zip(joint_names, moving) if not m)
     if dropped:
         log.info("%s: dropping joints that do not move: %s", name, ", ".join(dropped))
@@ -215,7 +295,7 @@ def prepare_motion(motion: Motion, name: str, settings: StudySettings) -> StudyM
         raise DataError(f"{name}: fewer than 2 joints move in the training frames")
     joint_names = tuple(n for n, m in zip(joint_names, moving) if m)
     poses = poses[:, moving]
-    train, test = poses[: settings.train_frames], poses[settings.train_frames :]
+    train, test = poses[:n_train], poses[n_train:]
     return StudyMotion(
         name=name,
         source=motion.source,
@@ -225,4 +305,5 @@ def prepare_motion(motion: Motion, name: str, settings: StudySettings) -> StudyM
         rate_hz=motion.rate_hz,
         n_frames=motion.n_frames,
         dropped_joints=dropped,
+        kind=kind,
     )
