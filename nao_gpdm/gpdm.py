@@ -231,7 +231,9 @@ class GPDM(ParamsMixin):
         noise std sqrt(beta3) / w_m match what the reconstruction leaves unexplained,
         so a joint that only jitters by an encoder count or two gets the largest
         weight of all and the latent is spent on its jitter (METHOD.md §2); the floor
-        caps w_m at sqrt(beta3) / floor.
+        caps w_m at sqrt(beta3) / floor. Each W update minimises L over that box at the
+        beta3 of the moment; the inner steps then move beta3, so with a floor L can
+        rise a little from one outer iteration to the next.
     seed : seeds the reduction where it is random (auto-encoder); the rest is deterministic.
     callback : called with a :class:`FitProgress` after each outer iteration.
     reconstruction_kernel, dynamics_kernel : the kernels' starting hyper-parameters, as

@@ -50,6 +50,12 @@ class TrainingConfigError(ParameterError):
 # -- configuration -----------------------------------------------------------------------------
 
 
+#: The product's floors (see :class:`TrainingConfig`): the reductions' z-score divides
+#: each joint by at least this (rad), and the model assumes at least this noise (rad).
+PRODUCT_REDUCTION_PARAMS: dict[str, Any] = {"standardize": 0.01}
+PRODUCT_JOINT_NOISE_FLOOR = 0.01
+
+
 @dataclass(frozen=True)
 class TrainingConfig:
     """Everything that decides a trained model, checked on creation.
@@ -60,8 +66,18 @@ class TrainingConfig:
     (:mod:`nao_gpdm.datasets`).
     ``reduction_params`` are keyword arguments of
     :func:`nao_gpdm.reduction.make_reduction` (kernel parameters such as
-    ``sigma``, ``xi2``, ``degree``; ``standardize``); empty keeps the
+    ``sigma``, ``xi2``, ``degree``; ``standardize``); what it leaves out keeps the
     reduction's defaults (RBF-HT set A for ``rbf_ht_a``).
+
+    The defaults are the paper's model (B-GPDM, RBF-HT set A kernel PCA, 3-D, I=50,
+    L=10) with the two floors that measured best on every recording the project has
+    (``benchmarks/predict_quality.py --config floors`` against ``paper``, on the
+    shipped and sim-recorded bags, the Webots motions and CMU's walks): a 0.01 rad
+    floor on the reductions' per-joint scale (``standardize=0.01``) and on each
+    joint's noise (``joint_noise_floor=0.01``), about 6.5 encoder counts, so joints
+    that hold still within a few counts do not take the latent space
+    (:data:`PRODUCT_REDUCTION_PARAMS`, :data:`PRODUCT_JOINT_NOISE_FLOOR`;
+    :meth:`paper` gives the paper's configuration without them).
 
     Raises:
         TrainingConfigError: a field with a bad value (``field`` names it).
@@ -73,11 +89,13 @@ class TrainingConfig:
     start_frame: int = 0
     n_frames: int = 500
     reduction: str = "rbf_ht_a"
-    reduction_params: Mapping[str, Any] = field(default_factory=dict)
+    reduction_params: Mapping[str, Any] = field(
+        default_factory=lambda: dict(PRODUCT_REDUCTION_PARAMS)
+    )
     n_components: int = 3
     balanced: bool = True
     dynamics_order: int = 1
-    joint_noise_floor: float | None = None
+    joint_noise_floor: float | None = PRODUCT_JOINT_NOISE_FLOOR
     n_outer: int = 50
     n_inner: int = 10
     optimizer: str = "L-BFGS-B"
@@ -156,6 +174,11 @@ class TrainingConfig:
                 reason = str(exc)
             fail("reduction_params", f"{reason} (reduction {self.reduction!r})")
 
+    @classmethod
+    def paper(cls, **changes: Any) -> TrainingConfig:
+        """The paper's configuration: the defaults without the product's floors."""
+        return cls(**{"reduction_params": {}, "joint_noise_floor": None, **changes})
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-able, and ``TrainingConfig(**config.to_dict())`` gives the same config."""
         out = asdict(self)
@@ -178,6 +201,18 @@ class TrainingConfig:
             seed=self.seed,
             callback=callback,
         )
+
+
+def with_product_floors(
+    reduction_params: Mapping[str, Any], joint_noise_floor: float | None
+) -> dict[str, Any]:
+    """The ``reduction_params`` and ``joint_noise_floor`` fields of a configuration whose
+    options were given on a command line or as node parameters: the product's scale
+    floor unless ``standardize`` is given, and a joint noise floor of 0 meaning none."""
+    return {
+        "reduction_params": {**PRODUCT_REDUCTION_PARAMS, **reduction_params},
+        "joint_noise_floor": joint_noise_floor or None,
+    }
 
 
 def parse_reduction_params(items: Sequence[str]) -> dict[str, Any]:

@@ -105,11 +105,15 @@ def rmse(a, b) -> float:
 # -- configuration ---------------------------------------------------------------------------
 
 
-def test_defaults_are_the_papers_setup():
+def test_defaults_are_the_papers_setup_with_the_product_floors():
     config = TrainingConfig()
     assert config.joint_names == DEFAULT_JOINT_NAMES and len(config.joint_names) == 23
     assert (config.start_frame, config.n_frames) == (0, 500)
-    assert (config.reduction, dict(config.reduction_params)) == ("rbf_ht_a", {})
+    assert config.reduction == "rbf_ht_a"
+    assert dict(config.reduction_params) == {"standardize": 0.01}
+    assert config.joint_noise_floor == 0.01
+    paper = TrainingConfig.paper()
+    assert (dict(paper.reduction_params), paper.joint_noise_floor) == ({}, None)
     assert (config.n_components, config.balanced) == (3, True)
     assert (config.topic, config.rate_hz) == ("/joint_states", 100.0)
     model = TrainingConfig(n_outer=7, n_inner=4, balanced=False, seed=3).make_model()
@@ -244,7 +248,7 @@ def test_missing_joint_is_named_with_the_bags_joints(tmp_path):
     assert "LKneePitch not in the recording" in message and "RKneePitch" in message
 
 
-def test_nan_riddled_recording_is_refused_with_joints_and_messages(tmp_path):
+def test_nan_riddled_recording_is_refused_when_strict_naming_joints_and_messages(tmp_path):
     motion = synthesize("walk_forward", N_FRAMES)
     positions = motion.positions.copy()
     ankle = motion.joint_names.index("LAnklePitch")
@@ -252,14 +256,21 @@ def test_nan_riddled_recording_is_refused_with_joints_and_messages(tmp_path):
     positions[7, motion.joint_names.index("HeadPitch")] = np.inf
     bag = write_joint_state_bag(tmp_path / "nan", motion.joint_names, positions)
     with pytest.raises(NaNRecordingError) as info:
-        load_training_data(bag, TrainingConfig(**FAST))
+        load_training_data(bag, TrainingConfig(**FAST), strict=True)
     message = str(info.value)
     assert "31 of 150 messages" in message
     assert "LAnklePitch in 30" in message and "HeadPitch in 1" in message
     assert "messages 0, 5, 7, 10," in message
     # A NaN in a joint that is not modelled does not count.
-    data = load_training_data(bag, TrainingConfig(**FAST, joint_names=("LKneePitch", "RKneePitch")))
+    data = load_training_data(
+        bag, TrainingConfig(**FAST, joint_names=("LKneePitch", "RKneePitch")), strict=True
+    )
     assert data.sequences[0].shape == (TRAIN_FRAMES, 2)
+    # Without strict the 31 messages are dropped and the rest bridges them.
+    data = load_training_data(bag, TrainingConfig(**FAST))
+    assert data.sources[0].problems == {"nan": 31}
+    assert data.sequences[0].shape == (TRAIN_FRAMES, len(data.joint_names))
+    assert np.all(np.isfinite(data.sequences[0]))
 
 
 def test_an_isolated_nan_message_is_bridged(tmp_path):
@@ -314,9 +325,14 @@ def trained(bags, tmp_path_factory):
 
 def test_train_fits_the_configured_gpdm(trained):
     config, data, model, steps, _ = trained
-    reference = GPDM(n_components=3, reduction="rbf_ht_a", n_outer=2, n_inner=3).fit(
-        data.sequences[0], data.joint_names
-    )
+    reference = GPDM(
+        n_components=3,
+        reduction="rbf_ht_a",
+        reduction_params={"standardize": 0.01},
+        joint_noise_floor=0.01,
+        n_outer=2,
+        n_inner=3,
+    ).fit(data.sequences[0], data.joint_names)
     np.testing.assert_array_equal(model.objective_history_, reference.objective_history_)
     np.testing.assert_array_equal(model.latent_, reference.latent_)
     assert model.joint_names_ == data.joint_names
@@ -367,7 +383,8 @@ def test_model_file_loads_predicts_and_records_its_training(trained, bags):
     assert meta["train_frames"] == TRAIN_FRAMES
     (frames,) = meta["frames"]
     assert (frames["start"], frames["stop"], frames["available_frames"]) == (0, 100, 150)
-    assert meta["reduction"] == "rbf_ht_a" and meta["reduction_params"] == {}
+    assert meta["reduction"] == "rbf_ht_a"
+    assert meta["reduction_params"] == {"standardize": 0.01}
     assert meta["config"] == config.to_dict()
     assert meta["report"] == "walk_report"
     assert meta["metrics"]["training"]["frames"] == TRAIN_FRAMES
@@ -463,7 +480,7 @@ def test_cli_train_prints_progress_and_writes_model_and_report(bags, tmp_path, c
     model = load_model(out)
     assert model.reduction_.kernel_.sigma == 2.5
     assert model.metadata_["config"]["seed"] == 4
-    assert model.metadata_["reduction_params"] == {"sigma": 2.5}
+    assert model.metadata_["reduction_params"] == {"standardize": 0.01, "sigma": 2.5}
     assert (out.parent / "walk_report" / "metrics.json").is_file()
 
 
@@ -530,3 +547,27 @@ def test_a_second_order_configuration_trains_a_second_order_model(tiny_walk):
     model = train(data, config)
     assert model.dynamics_order == 2
     assert model.posterior_.dynamics_inputs.shape[1] == 2 * model.n_components
+
+
+def test_the_command_lines_floors_and_the_papers_model():
+    """`fit`'s options give the product's floors by default, none with --paper or 0."""
+    from argparse import ArgumentParser
+
+    from nao_gpdm.commands.fit import add_model_arguments, config_from_args
+
+    parser = ArgumentParser()
+    add_model_arguments(parser)
+
+    def config(*argv: str) -> TrainingConfig:
+        return config_from_args(parser.parse_args(list(argv)))
+
+    default = config()
+    assert (dict(default.reduction_params), default.joint_noise_floor) == (
+        {"standardize": 0.01},
+        0.01,
+    )
+    paper = config("--paper")
+    assert (dict(paper.reduction_params), paper.joint_noise_floor) == ({}, None)
+    assert config("--joint-noise-floor", "0").joint_noise_floor is None
+    own = config("--kernel-param", "standardize=true", "--joint-noise-floor", "0.002")
+    assert (dict(own.reduction_params), own.joint_noise_floor) == ({"standardize": True}, 0.002)
