@@ -43,13 +43,17 @@ BLEND_STEPS = 25  # blend_s = 1.0 at 25 Hz
 @pytest.fixture(scope="module")
 def walk(shared_data: Path) -> TrainingData:
     motion = load_motion(shared_data / "webots_nao" / "Forwards50.motion", rate_hz=RATE_HZ)
-    config = replace(TrainingConfig(), rate_hz=RATE_HZ, joint_names=(), n_frames=TRAIN_FRAMES)
+    # The paper's model: its rollout on this walk keeps the cycle (period ratio 0.996,
+    # amplitude 0.961), which is what generate mode is tested with here.
+    config = replace(
+        TrainingConfig.paper(), rate_hz=RATE_HZ, joint_names=(), n_frames=TRAIN_FRAMES
+    )
     return prepare_training_data([motion], config)
 
 
 @pytest.fixture(scope="module")
 def model(walk: TrainingData) -> GPDM:
-    return train(walk)  # the trainer's defaults: B-GPDM, RBF-HT A, I=50, L=10 (0.5 s)
+    return train(walk)  # the paper's B-GPDM, RBF-HT A, I=50, L=10 (0.5 s)
 
 
 @pytest.fixture(scope="module")
