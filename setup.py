@@ -94,6 +94,11 @@ setup(
             # temporary workspace; colcon-ros's ament_python build needs ament_package.
             "colcon-common-extensions>=0.3.0,<0.4",
             "ros-jazzy-ament-package>=0.16.4,<0.17",
+            # test_fuzz.py: property-based fuzzing of the stream core, bags and model files.
+            "hypothesis>=6.173.3,<7",
+            # make typecheck (.ci/run): mypy nao_gpdm; its checks change between releases.
+            "mypy>=1.20.2,<1.21",
+            "types-PyYAML>=6.0.12,<7",
         ],
     },
     entry_points={"console_scripts": CONSOLE_SCRIPTS},

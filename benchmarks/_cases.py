@@ -30,6 +30,7 @@ from nao_gpdm.training import TrainingConfig
 
 __all__ = [
     "BAG_NAMES",
+    "CONFIGS",
     "CMU_RATE_HZ",
     "MAX_TEST_FRAMES",
     "MAX_TRAIN_FRAMES",
@@ -42,6 +43,7 @@ __all__ = [
     "cmu_case",
     "cross_recording",
     "load_cases",
+    "model_config",
     "split_recording",
     "webots_case",
 ]
@@ -115,6 +117,50 @@ def cmu_case(config: TrainingConfig) -> Case:
     angles = tuple(n for n in first.joint_names if not n.startswith("root_t"))
     config = replace(config, rate_hz=CMU_RATE_HZ, joint_names=angles)
     return cross_recording("cmu:07_01->07_02", first, second, config)
+
+
+#: The model configurations the quality benchmarks compare (``--config``).
+CONFIGS = ("default", "paper", "settling", "floors", "floors_mild")
+
+
+def model_config(name: str) -> TrainingConfig:
+    """The configuration ``--config`` names (its I and L are the trainer's defaults).
+
+    - ``default``: :class:`~nao_gpdm.training.TrainingConfig`'s defaults;
+    - ``paper``: the paper's B-GPDM from RBF-HT (set A) kernel PCA, first order;
+    - ``settling``: GPDM (unbalanced) from whitened PCA of the centred angles, Wang's
+      initialisation (its rollout settled on the synthesiser's first walk);
+    - ``floors``: the paper's model with a 0.01 rad floor on the reductions' scale and
+      on each joint's noise (about 6.5 encoder counts);
+    - ``floors_mild``: the same with a joint noise floor of 0.003 rad (2 counts).
+
+    Raises:
+        ValueError: an unknown name.
+    """
+    defaults = TrainingConfig()
+    paper = replace(
+        defaults,
+        reduction="rbf_ht_a",
+        reduction_params={},
+        n_components=3,
+        balanced=True,
+        dynamics_order=1,
+        joint_noise_floor=None,
+    )
+    configs = {
+        "default": defaults,
+        "paper": paper,
+        "settling": replace(
+            paper, reduction="pca", reduction_params={"standardize": False}, balanced=False
+        ),
+        "floors": replace(paper, reduction_params={"standardize": 0.01}, joint_noise_floor=0.01),
+        "floors_mild": replace(
+            paper, reduction_params={"standardize": 0.01}, joint_noise_floor=0.003
+        ),
+    }
+    if name not in configs:
+        raise ValueError(f"unknown configuration {name!r}: one of {', '.join(CONFIGS)}")
+    return configs[name]
 
 
 def load_cases(config: TrainingConfig, quick: bool = False) -> list[Case]:

@@ -58,7 +58,7 @@ prefer_one_blas_thread()  # as the trainer runs (before numpy loads BLAS)
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import numpy as np  # noqa: E402
-from _cases import Case, bag_case, load_cases  # noqa: E402
+from _cases import CONFIGS, Case, bag_case, load_cases, model_config  # noqa: E402
 
 from nao_gpdm.gpdm import GPDM  # noqa: E402
 from nao_gpdm.metrics import STATIC_RANGE, dominant_period, rollout_report  # noqa: E402
@@ -91,34 +91,6 @@ Progress = Callable[[str], None]
 
 def _stderr(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
-
-
-def model_config(name: str) -> TrainingConfig:
-    """The configuration ``--config`` names (its I and L are the trainer's defaults).
-
-    Raises:
-        ValueError: an unknown name.
-    """
-    defaults = TrainingConfig()
-    if name == "default":
-        return defaults
-    if name == "paper":
-        return replace(
-            defaults,
-            reduction="rbf_ht_a",
-            reduction_params={},
-            n_components=3,
-            balanced=True,
-            dynamics_order=1,
-        )
-    if name == "settling":
-        return replace(
-            defaults, reduction="pca", reduction_params={"standardize": False}, balanced=False
-        )
-    raise ValueError(f"unknown configuration {name!r}: default, paper or settling")
-
-
-CONFIGS = ("default", "paper", "settling")
 
 
 def moving_joints(data_poses: np.ndarray) -> np.ndarray:

@@ -23,8 +23,9 @@ too short for ``k``), ``worst_skill_1`` / ``worst_skill_10`` (the highest skill
 over the cases) and ``cases_beating_all_baselines_1`` / ``_10`` (how many cases
 have skill < 1). Progress goes to stderr. One BLAS thread; no ROS process is started.
 
-Usage: ``python benchmarks/predict_quality.py [--quick] [--n-outer 50] [--n-inner 10]``
-(``--quick``: I=5, L=5, two cases, a smoke run).
+Usage: ``python benchmarks/predict_quality.py [--quick] [--n-outer 50] [--n-inner 10]
+[--config default|paper|settling|floors|floors_mild] [--sim]`` (``--quick``: I=5, L=5,
+two cases, a smoke run; ``--sim``: also the sim recordings of ``_sim_cases.py``).
 """
 
 from __future__ import annotations
@@ -46,12 +47,12 @@ prefer_one_blas_thread()  # as the trainer runs (before numpy loads BLAS)
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 # split_recording is re-exported for test/test_predict_quality_bench.py.
-from _cases import Case, load_cases, split_recording  # noqa: E402, F401
+from _cases import CONFIGS, Case, load_cases, model_config, split_recording  # noqa: E402, F401
 
 from nao_gpdm.baselines import HORIZONS, baseline_table, fit_baselines  # noqa: E402
 from nao_gpdm.parallel import one_blas_thread  # noqa: E402
 from nao_gpdm.reporting import format_duration, json_ready  # noqa: E402
-from nao_gpdm.training import TrainingConfig, train  # noqa: E402
+from nao_gpdm.training import train  # noqa: E402
 
 #: Horizons summarised at the top level of the report.
 SUMMARY_HORIZONS = (1, 10)
@@ -117,8 +118,17 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument("--quick", action="store_true", help="I=5, L=5, two cases (a smoke run)")
     parser.add_argument("--n-outer", type=int, default=None, help="outer iterations I (50)")
     parser.add_argument("--n-inner", type=int, default=None, help="inner iterations L (10)")
+    parser.add_argument(
+        "--config", choices=CONFIGS, default="default", help="the model configuration (default)"
+    )
+    parser.add_argument(
+        "--sim",
+        action="store_true",
+        help="also the sim recordings: the shipped ones, and the Webots motions recorded "
+        "through the sim over loopback DDS (about 90 s the first time, then cached)",
+    )
     args = parser.parse_args(argv)
-    defaults = TrainingConfig()
+    defaults = model_config(args.config)
     outer, inner = QUICK_ITERATIONS if args.quick else (defaults.n_outer, defaults.n_inner)
     config = replace(
         defaults,
@@ -127,9 +137,15 @@ def main(argv: Sequence[str] | None = None) -> None:
     )
     start = time.perf_counter()
     with one_blas_thread():
-        cases = [run_case(case, HORIZONS, _stderr) for case in load_cases(config, args.quick)]
+        recordings = load_cases(config, args.quick)
+        if args.sim:
+            from _sim_cases import sim_cases
+
+            recordings += sim_cases(config, quick=args.quick)
+        cases = [run_case(case, HORIZONS, _stderr) for case in recordings]
     report = {
         "benchmark": "predict_quality",
+        "config": args.config,
         "quick": args.quick,
         "n_outer": config.n_outer,
         "n_inner": config.n_inner,

@@ -8,7 +8,9 @@ predictor:
   ros__parameters:
     model: ""
     # filter: predict from each JointState on joint_states_topic;
-    # generate: publish the model's own rollout at its rate, no input needed.
+    # generate: publish the model's own rollout at its rate from a chosen start;
+    # continue: filter the input, and on ~/generate (std_srvs/SetBool) true take over
+    # from the filtered latent and keep the motion going (false: ease out and stop).
     mode: filter
     # Poses predicted ahead (trajectory points).
     horizon: 10
@@ -18,8 +20,11 @@ predictor:
     reset_gap_s: 0.5
     # Clip outputs to the NAO joint limits (needs NAO joint names in the model).
     clamp: true
-    # Fewest finite model joints an input needs; 0: half the model's joints.
+    # Fewest usable model joints an input needs; 0: half the model's joints.
     min_observed: 0
+    # A position further than this (rad) outside its joint's limits counts as missing,
+    # as NaN/inf does (write a float).
+    limit_margin_rad: 0.25
     joint_states_topic: /joint_states
     # "~" is the node's namespace: /predictor/... by default.
     latent_topic: ~/latent
@@ -38,10 +43,29 @@ predictor:
     input_reliability: reliable
     # History depth of the input subscription and the outputs.
     qos_depth: 1000
-    # Generate mode's start latent, one value per latent dimension (write floats);
-    # left unset here: the first training latent. Give it as -p start_latent:=[0.1,0.2,0.3].
+    # Generate mode's start: one of start_latent, start_frame, start_phase.
+    # A latent point, one value per latent dimension (write floats); left unset here.
+    # Give it as -p start_latent:=[0.1,0.2,0.3].
     # start_latent: [0.0, 0.0, 0.0]
-    # Generate mode: poses to publish; 0 publishes forever.
+    # A training frame (sequences stacked); -1: none.
+    start_frame: -1
+    # A fraction [0, 1) of the first training sequence (write a float; 0.0: its first frame).
+    start_phase: 0.0
+    # Generate and continue modes: poses from a start; 0 publishes forever.
     generate_steps: 0
+    # Seconds to fade from the live pose into the motion, and from it into a held pose
+    # when stopped (write a float; 0.0: at once, still within the velocity limits).
+    blend_s: 1.0
+    # Commands move each joint at most this fraction of its NAO velocity limit.
+    max_velocity_fraction: 1.0
+    # Continue mode takes over from: training (the training frame nearest the filtered
+    # latent) | filtered (the filtered latent itself).
+    continue_from: training
+    # Generate mode waits at most this long (s) for a live pose on joint_states_topic.
+    live_pose_wait_s: 1.0
     # generate mode: start once the joint commands have this many subscribers (0: at once)
     wait_for_subscribers: 0
+    # Per-joint predictive variance of the generated poses (JointState positions, rad^2).
+    variance_topic: ~/command_variance
+    # std_srvs/SetBool: true starts (continue: takes over), false stops cleanly.
+    generate_service: ~/generate

@@ -22,11 +22,17 @@ trainer:
     n_components: 3
     # true: B-GPDM, false: GPDM.
     balanced: true
+    dynamics_order: 1
+    # Least observation noise (std, rad) assumed on any joint; 0.0: none (the paper's).
+    joint_noise_floor: 0.01
     # Algorithm 3's I (outer iterations) and L (optimiser steps per iteration).
     n_outer: 50
     n_inner: 10
     optimizer: L-BFGS-B
     seed: 0
+    # true: refuse a bag with more than 1 % bad messages (NaN, malformed, outlier
+    # stamps, ...); false: drop them and train on the good ones around them.
+    strict: false
     # Wait for this many /diagnostics subscribers (at most the timeout, s) before starting.
     wait_for_subscribers: 0
     wait_for_subscribers_timeout: 5.0

@@ -11,16 +11,27 @@ Inputs:
 
 * a rosbag2 directory or ``.mcap`` file: its JointState topic (``topic``), each
   gap-free run of good messages resampled to ``rate_hz``
-  (:func:`nao_gpdm.bag.dataset.load_joint_states`, the ``ros`` extra);
+  (:func:`nao_gpdm.bag.dataset.load_joint_states`, the ``ros`` extra; its rules for
+  bad messages and stamps are the live predictor's);
 * a Webots ``.motion`` file: its keyframes played at ``rate_hz``;
 * ``.npz`` / ``.csv`` motion files (as :func:`save_motion` writes them): already
   sampled, so they keep their own rate (``rate_hz`` does not resample them);
 * a directory that is not a bag stands, for training, for the bags directly in it.
 
-Segment rule: a bag whose messages have gaps (or bad messages that cannot be
-bridged) splits into several gap-free segments; the road always uses **the first
-one**, for every command (``nao-gpdm fit`` used the longest one until the two
-were merged). The first, because ``start_frame`` then counts from the start of
+Bad messages: a bag's messages that cannot be used (undecodable, malformed, a
+selected joint NaN/inf or out of its limits, a duplicate, outlier or zero stamp) are
+dropped and reported, and the good ones around them stay one segment wherever their
+stamps are continuous (steps up to 0.1 s are bridged by the resampling), so a live
+stream that had some bad messages trains on its good ones. ``strict`` (``--strict``,
+the trainer's ``strict``) refuses instead a recording with more than
+``MAX_BAD_FRACTION`` bad messages (:class:`NaNRecordingError` when the NaN/inf ones
+alone are that many, else :class:`BadMessagesError`), or one whose bad messages cut
+the first segment short of the window.
+
+Segment rule: a bag whose messages have gaps or jumps of their stamps (or runs of
+bad messages too long to bridge) splits into several gap-free segments; the road
+always uses **the first one**, for every command (``nao-gpdm fit`` used the longest
+one until the two were merged). The first, because ``start_frame`` then counts from the start of
 the recording, as the paper's "first 500 frames" do, and because a later segment
 after a dropout need not be the same motion. The other segments are reported,
 not used.
@@ -29,8 +40,7 @@ Checks, before any fitting, each a :class:`TrainingInputError` subclass (a
 :class:`~nao_gpdm.exceptions.DataError`, so a ``ValueError``) whose message says
 what to fix: :class:`BagNotFoundError`, :class:`NotABagError`,
 :class:`TopicNotFoundError`, :class:`JointNotInBagError`,
-:class:`NaNRecordingError` (more than ``MAX_NAN_FRACTION`` of the messages have
-NaN/inf in a selected joint; fewer are dropped and bridged by the resampling),
+:class:`BadMessagesError` and :class:`NaNRecordingError` (``strict`` only, see above),
 :class:`TooFewFramesError`.
 
 Static joints: a joint whose standard deviation over the training frames is at
@@ -68,9 +78,11 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 __all__ = [
+    "MAX_BAD_FRACTION",
     "MAX_NAN_FRACTION",
     "MOTION_SUFFIXES",
     "STATIC_JOINT_STD",
+    "BadMessagesError",
     "BagNotFoundError",
     "JointNotInBagError",
     "NaNRecordingError",
@@ -94,10 +106,12 @@ __all__ = [
 
 #: Motion files (not bags) the road reads; ``.npz``/``.csv`` are also what :func:`save_motion` writes.
 MOTION_SUFFIXES = (".npz", ".csv", ".motion")
-#: More messages than this fraction with NaN/inf in the selected joints is an error;
-#: fewer are dropped and bridged by the resampling (with a warning), as a sensor
-#: glitch now and then should not cost the recording.
-MAX_NAN_FRACTION = 0.01
+#: With ``strict``, more bad messages than this fraction of a bag's messages is an error
+#: (without, they are dropped, reported and bridged by the resampling).
+MAX_BAD_FRACTION = 0.01
+#: The same for the messages with NaN/inf in a selected joint (``strict``): the refusal
+#: :class:`NaNRecordingError` names the joints and messages.
+MAX_NAN_FRACTION = MAX_BAD_FRACTION
 #: A joint whose standard deviation (rad) over the training frames is at most this does not move.
 STATIC_JOINT_STD = 1e-8
 
@@ -138,8 +152,13 @@ class JointNotInBagError(TrainingInputError):
         return (type(self), (str(self), self.missing, self.available))
 
 
-class NaNRecordingError(TrainingInputError):
-    """Too many messages with NaN/inf positions in the selected joints."""
+class BadMessagesError(TrainingInputError):
+    """(``strict``) Too many messages dropped as bad, or bad messages that cut the
+    first segment short of the window."""
+
+
+class NaNRecordingError(BadMessagesError):
+    """(``strict``) Too many messages with NaN/inf positions in the selected joints."""
 
 
 # -- joints ------------------------------------------------------------------------------------
@@ -340,10 +359,9 @@ def _read_motion_file(path: Path, rate_hz: float) -> Motion:
 
 def _check_topic(path: Path, topic: str) -> None:
     """Check that ``topic`` of the bag holds JointState messages."""
-    from nao_gpdm.bag.dataset import JOINT_STATE_TYPE
-    from nao_gpdm.bag.reader import bag_info
+    from nao_gpdm.bag.dataset import JOINT_STATE_TYPE, checked_bag_info
 
-    topics = {t.name: t.type for t in bag_info(path).topics}
+    topics = {t.name: t.type for t in checked_bag_info(path).topics}
     listed = ", ".join(f"{name} [{kind}]" for name, kind in topics.items()) or "none"
     kind = topics.get(topic)
     if kind is None:
@@ -358,20 +376,35 @@ def _check_topic(path: Path, topic: str) -> None:
         )
 
 
-def _bag_joint_names(path: Path, topic: str) -> tuple[str, ...]:
-    """The names of the first message on ``topic`` that decodes and names any joint."""
-    from nao_gpdm.bag.dataset import JOINT_STATE_TYPE
-    from nao_gpdm.bag.msgdefs import deserialize_cdr
-    from nao_gpdm.bag.reader import read_messages
+#: Messages looked at for the joint names a bag records.
+_NAME_VOTES = 200
 
-    for message in read_messages(path, topics=[topic]):
+
+def _bag_joint_names(path: Path, topic: str) -> tuple[str, ...]:
+    """The joint names the bag's ``topic`` records: the most common name list among its
+    first well-formed messages (they decode, name as many joints as they give positions,
+    each once), so that bad messages interleaved at its start do not decide it.
+
+    Raises:
+        TrainingInputError: no message on the topic decodes and names a joint.
+    """
+    from nao_gpdm.bag.dataset import JOINT_STATE_TYPE, read_topic_messages
+    from nao_gpdm.bag.msgdefs import deserialize_cdr
+
+    votes: Counter[tuple[str, ...]] = Counter()
+    for message in read_topic_messages(path, topic):
         try:
-            names = tuple(deserialize_cdr(message.data, JOINT_STATE_TYPE).name)
+            decoded = deserialize_cdr(message.data, JOINT_STATE_TYPE)
         except Exception:  # noqa: BLE001 - load_joint_states reports undecodable messages
             continue
-        if names:
-            return names
-    raise TrainingInputError(f"{path}: no message on {topic} decodes and names a joint")
+        names = tuple(decoded.name)
+        if names and len(names) == len(decoded.position) and len(set(names)) == len(names):
+            votes[names] += 1  # ties: the first seen wins (Counter keeps insertion order)
+            if votes.total() >= _NAME_VOTES:
+                break
+    if not votes:
+        raise TrainingInputError(f"{path}: no message on {topic} decodes and names a joint")
+    return votes.most_common(1)[0][0]
 
 
 def _nan_error(path: Path, topic: str, nan_problems: Sequence[Problem], message_count: int) -> str:
@@ -384,34 +417,63 @@ def _nan_error(path: Path, topic: str, nan_problems: Sequence[Problem], message_
     more = ", ..." if len(nan_problems) > 10 else ""
     return (
         f"{path}: {len(nan_problems)} of {message_count} messages on {topic} have NaN/inf "
-        f"positions ({joints}), messages {first}{more}. Fix or re-record it, or leave those "
-        "joints out (joint_names / --joints)."
+        f"positions ({joints}), messages {first}{more}. Fix or re-record it, leave those "
+        "joints out (joint_names / --joints), or train without --strict (the trainer's "
+        "strict) to drop those messages."
+    )
+
+
+def _bad_error(path: Path, topic: str, bad: Sequence[Problem], message_count: int) -> str:
+    counts = Counter(p.kind.value for p in bad)
+    kinds = ", ".join(f"{n} {kind}" for kind, n in counts.most_common())
+    first = ", ".join(str(p.index) for p in bad[:10])
+    more = ", ..." if len(bad) > 10 else ""
+    return (
+        f"{path}: {len(bad)} of {message_count} messages on {topic} are bad ({kinds}), "
+        f"messages {first}{more}. Without --strict (the trainer's strict) they are dropped "
+        "and the good messages around them used."
     )
 
 
 def _read_bag(
-    path: Path, topic: str, rate_hz: float, joint_names: Sequence[str] = (), needed_frames: int = 0
+    path: Path,
+    topic: str,
+    rate_hz: float,
+    joint_names: Sequence[str] = (),
+    needed_frames: int = 0,
+    strict: bool = False,
 ) -> tuple[Motion, BagDataset]:
     """The first gap-free segment of the bag's ``topic`` (the segment rule) and what was read.
 
-    ``joint_names`` empty: every joint the first decodable message names.
-    ``needed_frames``: the frames the caller will use, to tell a recording that dropped
-    NaN messages cut short from one that is merely short.
+    ``joint_names`` empty: every joint the bag records (:func:`_bag_joint_names`).
+    ``needed_frames``: the frames the caller will use, to tell (``strict``) a recording
+    whose bad messages cut it short from one that is merely short.
     """
-    from nao_gpdm.bag.dataset import ProblemKind, load_joint_states
+    from nao_gpdm.bag.dataset import BAD_MESSAGE_KINDS, ProblemKind, load_joint_states
     from nao_gpdm.bag.reader import BagReadError
+    from nao_gpdm.streaming import LIMIT_MARGIN_RAD
 
     try:
         _check_topic(path, topic)
         available = _bag_joint_names(path, topic)
         wanted = tuple(joint_names) or available
         _check_joints(path, available, wanted)
-        dataset = load_joint_states(path, topic=topic, joint_names=wanted, rate_hz=rate_hz)
+        dataset = load_joint_states(
+            path,
+            topic=topic,
+            joint_names=wanted,
+            rate_hz=rate_hz,
+            limit_margin_rad=LIMIT_MARGIN_RAD,
+        )
     except BagReadError as exc:
         raise NotABagError(f"{path}: cannot read the bag: {exc}") from None
     nan_problems = dataset.problems_of(ProblemKind.NAN)
-    if nan_problems and len(nan_problems) > MAX_NAN_FRACTION * dataset.message_count:
+    bad = [p for p in dataset.problems if p.kind in BAD_MESSAGE_KINDS]
+    limit = MAX_BAD_FRACTION * dataset.message_count
+    if strict and len(nan_problems) > limit:
         raise NaNRecordingError(_nan_error(path, topic, nan_problems, dataset.message_count))
+    if strict and len(bad) > limit:
+        raise BadMessagesError(_bad_error(path, topic, bad, dataset.message_count))
     if not dataset.segments:
         missing = dataset.problems_of(ProblemKind.MISSING_JOINT)
         if missing:
@@ -422,9 +484,11 @@ def _read_bag(
     if dataset.problems:
         log.warning("%s", dataset.summary(max_listed=5))
     segment = dataset.segments[0]
-    if segment.n_frames < needed_frames and nan_problems:
-        # Dropped NaN messages split the recording before the window was complete.
-        raise NaNRecordingError(_nan_error(path, topic, nan_problems, dataset.message_count))
+    if strict and segment.n_frames < needed_frames and bad:
+        # Dropped messages split the recording before the window was complete.
+        if nan_problems:
+            raise NaNRecordingError(_nan_error(path, topic, nan_problems, dataset.message_count))
+        raise BadMessagesError(_bad_error(path, topic, bad, dataset.message_count))
     if len(dataset.segments) > 1:
         log.warning(
             "%s: %d gap-free segments; using the first (%s)",
@@ -443,11 +507,16 @@ def _problem_counts(dataset: BagDataset) -> dict[str, int]:
 
 
 def load_motion(
-    path: str | os.PathLike, topic: str = "/joint_states", rate_hz: float = 100.0
+    path: str | os.PathLike,
+    topic: str = "/joint_states",
+    rate_hz: float = 100.0,
+    *,
+    strict: bool = False,
 ) -> Motion:
     """A motion from a bag (its first gap-free segment of ``topic``, resampled to
-    ``rate_hz``), a Webots ``.motion`` file (played at ``rate_hz``) or an ``.npz``/``.csv``
-    file (as :func:`save_motion` writes it, at its own rate).
+    ``rate_hz``; bad messages dropped, or with ``strict`` refused as the module says), a
+    Webots ``.motion`` file (played at ``rate_hz``) or an ``.npz``/``.csv`` file (as
+    :func:`save_motion` writes it, at its own rate).
 
     Raises:
         TrainingInputError: a subclass saying what is wrong with the input (see the module).
@@ -456,7 +525,7 @@ def load_motion(
     if not path.exists():
         raise BagNotFoundError(f"{path}: no such file or bag directory")
     if is_bag(path):
-        return _read_bag(path, topic, rate_hz)[0]
+        return _read_bag(path, topic, rate_hz, strict=strict)[0]
     if path.is_dir():
         raise NotABagError(f"{path}: not a bag (no metadata.yaml or .mcap file)")
     return _read_motion_file(path, rate_hz)
@@ -553,7 +622,10 @@ def _frame_rate(motions: Sequence[Motion], paths: Sequence[Path], rate_hz: float
 
 
 def load_training_data(
-    inputs: str | os.PathLike | Sequence[str | os.PathLike], config: TrainingConfig
+    inputs: str | os.PathLike | Sequence[str | os.PathLike],
+    config: TrainingConfig,
+    *,
+    strict: bool = False,
 ) -> TrainingData:
     """Read the bags / motion files / directories ``inputs`` into training sequences.
 
@@ -561,14 +633,18 @@ def load_training_data(
     first gap-free segment of ``config.topic`` at ``config.rate_hz``), frames
     ``start_frame`` to ``start_frame + n_frames``; the rest is held out. A bag is
     read with the selected joints only, so a bad value in a joint that is not
-    modelled does not cost a message.
+    modelled does not cost a message. A bag's bad messages are dropped and reported
+    (``SourceInfo.problems``); ``strict`` refuses too many of them instead (the module
+    says how).
 
     Raises:
         BagNotFoundError: no such input.
         NotABagError: not a bag nor a motion file, or unreadable.
         TopicNotFoundError: no JointState topic ``config.topic``.
         JointNotInBagError: a selected joint is not recorded.
-        NaNRecordingError: too many NaN messages.
+        NaNRecordingError: (``strict``) too many NaN messages.
+        BadMessagesError: (``strict``) too many bad messages, or ones that cut the
+            first segment short of the window.
         TooFewFramesError: fewer frames than the window.
         TrainingInputError: no usable message, nothing moves, or inputs at different rates.
     """
@@ -580,7 +656,9 @@ def load_training_data(
     problems: list[dict[str, int]] = []
     for path in paths:
         if is_bag(path):
-            motion, dataset = _read_bag(path, config.topic, config.rate_hz, joint_names, stop)
+            motion, dataset = _read_bag(
+                path, config.topic, config.rate_hz, joint_names, stop, strict=strict
+            )
             problems.append(_problem_counts(dataset))
         else:
             motion = load_motion(path, topic=config.topic, rate_hz=config.rate_hz)

@@ -8,13 +8,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
 from nao_gpdm import metrics
 from nao_gpdm.baselines import (
     HORIZONS,
+    RidgeARBaseline,
     baseline_table,
     evaluate_kstep,
     evaluate_onestep,
@@ -151,6 +152,6 @@ def held_out_prediction(
         "baseline_ar1_pca3_kstep_rmse": evaluate_kstep(pca.predict_ahead, test, k),
         "skill_1": table[1]["skill"] if 1 in table else math.nan,
         "skill_k": table[int(k)]["skill"] if int(k) in table else math.nan,
-        "ar_order": int(getattr(baselines["ar"], "order_")),
+        "ar_order": int(cast(RidgeARBaseline, baselines["ar"]).order_),
         "horizons": {str(h): row for h, row in table.items()},
     }

@@ -5,8 +5,11 @@ stored as a uint8 array. The header carries the format name and version, the
 package version, the model's parameters, joint names, kernel hyper-parameters,
 the reduction used (its learned state goes into ``reduction/*`` arrays),
 training metadata (data source, frames, seed, optimiser, objective history) and
-a SHA-256 of every array, so a truncated or tampered file is refused with
-:class:`ModelFileError` instead of predicting garbage. Loading never unpickles.
+a SHA-256 of every array; the member ``header_sha256`` holds the SHA-256 of the
+header itself (format version 2), so a truncated or tampered file - an array, a
+kernel parameter, the joint order - is refused with :class:`ModelFileError` instead
+of predicting garbage. Version 1 files (no header digest, written before it) still
+load. Loading never unpickles.
 """
 
 from __future__ import annotations
@@ -29,7 +32,9 @@ from nao_gpdm.latent_kernels import DynamicsKernel, ReconstructionKernel
 from nao_gpdm.posterior import GPDMPosterior
 
 FORMAT_NAME = "nao_gpdm.model"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+#: Versions this code reads: 1 (no header digest) and 2.
+READABLE_VERSIONS = (1, 2)
 
 _MODEL_ARRAYS = ("latent", "poses", "mean", "weights", "sequence_lengths", "objective_history")
 _REDUCTION_PREFIX = "reduction/"
@@ -126,7 +131,12 @@ def save_model(
     }
     header_bytes = json.dumps(header, indent=1, allow_nan=False).encode("utf-8")
     buffer = io.BytesIO()
-    members: dict[str, Any] = {"header": np.frombuffer(header_bytes, dtype=np.uint8), **arrays}
+    digest = hashlib.sha256(header_bytes).hexdigest().encode("ascii")
+    members: dict[str, Any] = {
+        "header": np.frombuffer(header_bytes, dtype=np.uint8),
+        "header_sha256": np.frombuffer(digest, dtype=np.uint8),
+        **arrays,
+    }
     np.savez(buffer, **members)
     path.parent.mkdir(parents=True, exist_ok=True)
     # Write-then-rename so a crash mid-write never leaves a half model under the real name.
@@ -168,11 +178,21 @@ def _header(archive, path) -> dict[str, Any]:
     if not isinstance(header, dict) or header.get("format") != FORMAT_NAME:
         raise ModelFileError(f"{path}: not a nao_gpdm model file (format {header.get('format')!r})")
     version = header.get("format_version")
-    if version != FORMAT_VERSION:
+    if version not in READABLE_VERSIONS:
         raise ModelFileError(
-            f"{path}: model format version {version!r}; this nao_gpdm {__version__} reads version "
-            f"{FORMAT_VERSION} - refit the model or use a matching nao_gpdm"
+            f"{path}: model format version {version!r}; this nao_gpdm {__version__} reads "
+            f"versions {', '.join(map(str, READABLE_VERSIONS))} - refit the model or use a "
+            "matching nao_gpdm"
         )
+    if version >= 2:
+        try:
+            stored = archive["header_sha256"].tobytes().decode("ascii")
+        except KeyError:
+            raise ModelFileError(f"{path}: the header's checksum is missing (tampered?)") from None
+        except (zipfile.BadZipFile, ValueError, OSError, EOFError, UnicodeDecodeError) as exc:
+            raise ModelFileError(f"{path}: header checksum unreadable: {exc}") from exc
+        if hashlib.sha256(raw.tobytes()).hexdigest() != stored:
+            raise ModelFileError(f"{path}: the header does not match its checksum (tampered?)")
     return header
 
 

@@ -227,7 +227,7 @@ def _ar1(rng: np.random.Generator, n: int) -> np.ndarray:
 
 
 def _gait(t: np.ndarray, rhythm: _Rhythm, rng: np.random.Generator) -> _Gait:
-    mean_pause = np.mean(rhythm.pause_s)
+    mean_pause = float(np.mean(rhythm.pause_s))
     if rhythm.bout is None:
         pause_per_cycle = rhythm.knots_per_cycle * mean_pause
     else:

@@ -132,7 +132,7 @@ def run_node(
     logger = rclpy.logging.get_logger(name)
     options = SignalHandlerOptions.NO if interrupt_job else SignalHandlerOptions.ALL
     try:
-        rclpy.init(args=args, signal_handler_options=options)
+        rclpy.init(args=None if args is None else list(args), signal_handler_options=options)
     except RCLError as exc:
         logger.error(f"bad ROS arguments (is the --params-file there and valid YAML?): {exc}")
         return EXIT_USAGE

@@ -119,7 +119,8 @@ def _enum(key: str, name: str, fallback: Any) -> Any:
     # dropped "manual_by_node": those take the default.
     if name in ("unknown", "best_available"):
         return fallback
-    return _POLICY_ENUMS[key].__members__.get(name.upper(), fallback)
+    members: Mapping[str, Any] = getattr(_POLICY_ENUMS[key], "__members__", {})
+    return members.get(name.upper(), fallback)
 
 
 def offered_qos_profiles(node: Node, topic: str) -> list[dict[str, Any]]:

@@ -24,37 +24,96 @@ and the node publishes (topic names are parameters; ``~`` is the node's namespac
 - ``diagnostics_topic`` (diagnostic_msgs/DiagnosticArray, default ``/diagnostics``,
   every ``diagnostics_period_s``): input rate, compute time p50/p99, input age
   (stamp to prediction, meaningful when the stamps share this machine's clock)
-  p50/p99, prediction uncertainty (``pose_std_rad``), outputs and dropped inputs by
-  reason.
+  p50/p99, prediction uncertainty (``pose_std_rad``), outputs, dropped inputs by
+  reason, restarts (``filter_resets``, ``stamp_jumps``) and ``values_out_of_range``.
 
-Other parameters: ``model`` (path, required), ``mode`` (``filter`` | ``generate``),
+Other parameters: ``model`` (path, required), ``mode`` (``filter`` | ``generate`` |
+``continue``),
 ``horizon`` (10), ``rate_hz`` (0: the model's training rate from its file),
 ``reset_gap_s`` (0.5: a longer stamp gap restarts the filter), ``clamp`` (true),
-``min_observed`` (0: half the model's joints; an input with fewer finite model
-joints is dropped), ``input_reliability`` (``reliable`` | ``best_effort``),
-``qos_depth`` (1000: bursts wait, not dropped), ``start_latent`` (double array;
-generate mode's start, default the first training latent), ``generate_steps`` (0:
-forever), ``wait_for_subscribers`` (generate mode: start once the joint commands
-have this many subscribers; 0: at once). All but the model and the topics are
+``min_observed`` (0: half the model's joints; an input with fewer usable model
+joints is dropped), ``limit_margin_rad`` (0.25: see below), ``input_reliability`` (``reliable`` | ``best_effort``),
+``qos_depth`` (1000: bursts wait, not dropped), ``start_latent`` (double array),
+``start_frame`` (-1), ``start_phase`` (0.0: the first training frame): generate
+mode's start, one of them; ``generate_steps`` (0: forever), ``blend_s`` (1.0),
+``max_velocity_fraction`` (1.0), ``continue_from`` (``training``), ``live_pose_wait_s``
+(1.0), ``wait_for_subscribers``
+(generate mode: start once the joint commands have this many subscribers; 0: at
+once): see "Generating motion" below. All but the model, the topics and the service are
 :class:`nao_gpdm.streaming.PredictorSettings`, which checks them.
 
-In ``generate`` mode no input is needed: the model's mean rollout is published as
-joint commands (and latents) at the model's rate, the paper's "motion
-representation" (§7).
+Generating motion (:meth:`nao_gpdm.streaming.StreamPredictor.generate_next`): the
+model's mean rollout, the paper's "motion representation" (§7), published at the
+model's rate as joint commands on ``joint_command_topic``, latents on the latent
+topics, and its predictive variance on ``variance_topic``.
 
-A bad message (names and positions of different lengths, too many joints missing
-or NaN, a repeated or earlier stamp) is dropped, counted in the diagnostics and
-logged the first time per kind; a message lacking some model joints is predicted
-from the rest (logged once per set of missing joints). Exit codes: 0 on SIGINT,
-64 (EX_USAGE) for a bad parameter, 65 (EX_DATAERR) for a model that does not fit
-the robot (no joint names, non-NAO joints with clamping on), 66 (EX_NOINPUT) for a
-model file that is missing or corrupt.
+- ``mode:=generate`` starts at once (after ``wait_for_subscribers``) from a training
+  frame (``start_frame``), a phase of the first training sequence (``start_phase``,
+  a fraction) or a latent point (``start_latent``). It waits up to
+  ``live_pose_wait_s`` for a JointState on ``joint_states_topic`` and fades from that
+  live pose into the motion over ``blend_s``.
+- ``mode:=continue`` filters the input as filter mode does (latent outputs only: no
+  commands or trajectories, which something else is driving the robot with), and
+  on request takes over from the current filtered latent: from the training frame
+  nearest it (``continue_from:=training``, the default: measured to stay on the
+  learned cycle) or from the filtered latent itself (``filtered``: the first command
+  is the filter's next pose); the offset from the model's pose fades out over
+  ``blend_s``.
+  While it generates it does not filter (the input is then its own commands'
+  effect); once stopped it filters again.
+- ``generate_service`` (std_srvs/SetBool, default ``~/generate``): ``true`` starts
+  (generate: again from the start; continue: takes over, refused without an input
+  filtered in the last ``reset_gap_s``), ``false`` stops cleanly: the commands fade
+  into holding the last one over ``blend_s``, then stop. ``generate_steps`` poses
+  (0: forever) end generation at once instead.
+- Every command moves each joint at most ``max_velocity_fraction`` of its NAO
+  velocity limit per model step, so neither a start far from the motion nor a jump
+  in the rollout asks the robot for more than it can do.
+- A rollout whose latent leaves the training latent's box widened by half its extent
+  (a diverging model; :func:`nao_gpdm.metrics.rollout_report` calls it unbounded
+  then) stops by itself, easing out from its last pose inside (logged).
+- ``variance_topic`` (sensor_msgs/JointState, default ``~/command_variance``): per
+  joint ``sigma_Y^2(x) / w_m^2`` at the generated latent (rad^2) in ``position``,
+  same names and stamp as the command. A topic of its own, not the command's
+  ``effort``: a bridge forwarding the command to a robot may read effort as a torque
+  or stiffness request, and the command stays a plain position command.
+
+Input rules (:meth:`nao_gpdm.streaming.StreamPredictor.process`); no message stops the
+stream. Every drop is counted in the diagnostics (``dropped_<reason>``) and logged the
+first time per reason; every restart is counted and logged once per kind.
+
+- Content, checked first (a message dropped for it leaves the timing alone): more
+  than 256 names, names and positions of different lengths, or a repeated name:
+  dropped (``malformed``). A position that is NaN or inf, or more than
+  ``limit_margin_rad`` outside its joint's limits (the NAO joint table; +-1000 for a
+  joint it does not know), counts as missing (``values_out_of_range`` counts those
+  out of range). Missing model joints are predicted from the rest (logged once per
+  set); fewer usable model joints than ``min_observed``: dropped
+  (``too_few_joints``).
+- Time, on the stamps, with the node's clock (``use_sim_time`` honoured) as the
+  arrival time: a stamp later than the last used one by at most ``reset_gap_s`` goes
+  on. The same stamp again is dropped (``duplicate_stamp``), one earlier by at most
+  ``reset_gap_s`` too (``out_of_order``). A stamp later by more than ``reset_gap_s``
+  is a pause when the clock moved about as far (at least half): the filter restarts
+  without a prior (``filter_resets``) and the message is predicted. A stamp 0 is
+  unstamped: a stream of them is timed on arrival; in a stamped stream it is dropped
+  (``zero_stamp``). Any other stamp off the timeline (far earlier, or far later than
+  the clock says) is dropped without moving the timeline (``outlier_stamp``); if the
+  next message continues from it, the stream's clock jumped (a bag looped without
+  restamping, a simulator restarted): the filter restarts there (``stamp_jumps``,
+  ``filter_resets``). A lone outlier costs itself only, a jump one message.
+
+Exit codes: 0 on SIGINT, 64 (EX_USAGE) for a bad parameter, 65 (EX_DATAERR) for a
+model that does not fit the robot (no joint names, non-NAO joints with clamping on),
+66 (EX_NOINPUT) for a model file that is missing or corrupt.
 """
 
 from __future__ import annotations
 
 import array
+import math
 import sys
+import time
 from collections.abc import Sequence
 from typing import Any
 
@@ -69,6 +128,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import ColorRGBA, Header
+from std_srvs.srv import SetBool
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -82,7 +142,14 @@ from nao_gpdm.nodes._main import (
     run_node,
 )
 from nao_gpdm.ros_params import NodeParameterError
-from nao_gpdm.streaming import Prediction, PredictorSettings, Rejection, StreamPredictor
+from nao_gpdm.streaming import (
+    GeneratedStep,
+    GenerateError,
+    Prediction,
+    PredictorSettings,
+    Rejection,
+    StreamPredictor,
+)
 
 _NS_PER_S = 1_000_000_000
 # Queued inputs one callback takes beyond the one the executor handed it.
@@ -132,26 +199,20 @@ class PredictorNode(Node):
         if settings.diagnostics_period_s > 0:
             self.create_timer(settings.diagnostics_period_s, self.publish_diagnostics)
 
-        if settings.mode == "generate":
-            self._waiting_for = settings.wait_for_subscribers
-            if self._waiting_for:
-                self.get_logger().info(
-                    f"waiting for {self._waiting_for} subscriber(s) of "
-                    f"{self._pub_command.topic_name}"
-                )
-            self.create_timer(1.0 / self.core.rate_hz, self._generate_once)
-        else:
-            reliability = (
-                ReliabilityPolicy.RELIABLE
-                if settings.input_reliability == "reliable"
-                else ReliabilityPolicy.BEST_EFFORT
-            )
-            self._subscription = self.create_subscription(
-                JointState,
-                param("joint_states_topic"),
-                self.on_joint_state,
-                QoSProfile(depth=settings.qos_depth, reliability=reliability),
-            )
+        if settings.mode != "filter":
+            self._create_generation()
+        # Every mode reads the input; generate mode for the live pose to blend from.
+        reliability = (
+            ReliabilityPolicy.RELIABLE
+            if settings.input_reliability == "reliable"
+            else ReliabilityPolicy.BEST_EFFORT
+        )
+        self._subscription = self.create_subscription(
+            JointState,
+            param("joint_states_topic"),
+            self.on_joint_state if settings.mode == "filter" else self.on_live_joint_state,
+            QoSProfile(depth=settings.qos_depth, reliability=reliability),
+        )
         self.get_logger().info(
             f"{settings.mode}: model {model_path} ({len(self.joint_names)} joints, "
             f"{self.dims}-D, {self.core.rate_hz:g} Hz, horizon {settings.horizon})"
@@ -161,12 +222,17 @@ class PredictorNode(Node):
         describe = ParameterDescriptor
         declare = self.declare_parameter
         declare("model", "", describe(description="model file (.npz) from nao-gpdm train/fit"))
-        declare("mode", "filter", describe(description="filter (needs input) | generate"))
+        declare("mode", "filter", describe(description="filter | generate | continue"))
         declare("horizon", 10, describe(description="poses predicted ahead"))
         declare("rate_hz", 0.0, describe(description="model step rate; 0: the model file's"))
         declare("reset_gap_s", 0.5, describe(description="stamp gap that restarts the filter"))
         declare("clamp", True, describe(description="clip outputs to the NAO joint limits"))
         declare("min_observed", 0, describe(description="finite joints an input needs; 0: half"))
+        declare(
+            "limit_margin_rad",
+            0.25,
+            describe(description="a position further outside its joint's limits is missing"),
+        )
         declare("joint_states_topic", "/joint_states", describe(description="input"))
         declare("latent_topic", "~/latent", describe(description="PointStamped (3-D)"))
         declare("next_latent_topic", "~/next_latent", describe(description="PointStamped (3-D)"))
@@ -186,7 +252,27 @@ class PredictorNode(Node):
             Parameter.Type.DOUBLE_ARRAY,
             describe(description="generate mode's start; default the first training latent"),
         )
-        declare("generate_steps", 0, describe(description="generate mode: steps; 0 forever"))
+        declare("start_frame", -1, describe(description="generate mode's start frame; -1: none"))
+        declare("start_phase", 0.0, describe(description="generate mode's start, fraction [0,1)"))
+        declare("generate_steps", 0, describe(description="poses from a start; 0 forever"))
+        declare("blend_s", 1.0, describe(description="fade from the live pose in / to a hold out"))
+        declare(
+            "max_velocity_fraction",
+            1.0,
+            describe(description="commands move joints at most this part of their limit"),
+        )
+        declare(
+            "continue_from",
+            "training",
+            describe(description="continue mode: training (nearest frame) | filtered"),
+        )
+        declare(
+            "live_pose_wait_s",
+            1.0,
+            describe(description="generate mode: wait this long for a live pose to blend from"),
+        )
+        declare("variance_topic", "~/command_variance", describe(description="JointState"))
+        declare("generate_service", "~/generate", describe(description="SetBool: start | stop"))
         declare(
             "wait_for_subscribers",
             0,
@@ -203,8 +289,15 @@ class PredictorNode(Node):
             reset_gap_s=param("reset_gap_s"),
             clamp=param("clamp"),
             min_observed=param("min_observed"),
+            limit_margin_rad=param("limit_margin_rad"),
             start_latent=tuple(self._optional_param("start_latent") or ()),
+            start_frame=param("start_frame"),
+            start_phase=param("start_phase"),
             generate_steps=param("generate_steps"),
+            blend_s=param("blend_s"),
+            max_velocity_fraction=param("max_velocity_fraction"),
+            continue_from=param("continue_from"),
+            live_pose_wait_s=param("live_pose_wait_s"),
             wait_for_subscribers=param("wait_for_subscribers"),
             input_reliability=param("input_reliability"),
             qos_depth=param("qos_depth"),
@@ -280,16 +373,18 @@ class PredictorNode(Node):
                 self._handle(taken[0])
 
     def _handle(self, msg: JointState) -> None:
+        # The node's clock: ROS time, so sim time under use_sim_time (0 before the first
+        # /clock message, which the core reads as "arrival unknown").
         now_ns = self.get_clock().now().nanoseconds
         stamp_ns = msg.header.stamp.sec * _NS_PER_S + msg.header.stamp.nanosec
-        if stamp_ns == 0:
-            # Publishers that leave the stamp unset still get predictions, timed on arrival.
-            stamp_ns = now_ns
         # Without a trajectory subscriber only the next pose is worth computing.
         horizon = None if self._pub_trajectory.get_subscription_count() else 1
+        # The core applies the time and value rules (the module docstring), stamp 0 included.
         result = self.core.process(
             msg.name, msg.position, stamp_ns, received_ns=now_ns, horizon=horizon
         )
+        for notice in self.core.take_notices():
+            self.get_logger().warning(notice)
         if isinstance(result, Rejection):
             if result.first_of_kind:
                 self.get_logger().warning(
@@ -322,6 +417,9 @@ class PredictorNode(Node):
             result.next_stamp_ns,
             step.next_latent,
         )
+        if self.settings.mode != "filter":  # continue mode: commands are generated only
+            self._last = result
+            return
         self._publish_state(
             self._pub_command, self._msg_command, result.next_stamp_ns, result.next_pose
         )
@@ -347,25 +445,121 @@ class PredictorNode(Node):
             msg.point.x, msg.point.y, msg.point.z = (float(v) for v in xyz)
             publisher.publish(msg)
 
-    # -- generate mode -------------------------------------------------------------------
-    def _generate_once(self) -> None:
+    # -- generate and continue modes -----------------------------------------------------
+    def _create_generation(self) -> None:
+        """The generation timer, the start/stop service and the variance output."""
+        settings = self.settings
+        self._live: JointState | None = None  # the last input (generate: to blend from)
+        self._filtered_at = -math.inf  # monotonic time of the last input filtered
+        self._created_at = time.monotonic()
+        self._start_pending = settings.mode == "generate"
+        self._told_left = False  # logged that the rollout left the training latents
+        self._waiting_for = settings.wait_for_subscribers if self._start_pending else 0
         if self._waiting_for:
+            self.get_logger().info(
+                f"waiting for {self._waiting_for} subscriber(s) of {self._pub_command.topic_name}"
+            )
+        self._pub_variance = self.create_publisher(
+            JointState, self._param("variance_topic"), QoSProfile(depth=settings.qos_depth)
+        )
+        self._msg_variance = JointState(name=self.joint_names)
+        self._service = self.create_service(
+            SetBool, self._param("generate_service"), self.on_generate_request
+        )
+        self.create_timer(1.0 / self.core.rate_hz, self._generate_once)
+
+    def on_live_joint_state(self, msg: JointState) -> None:
+        """Generate and continue modes' input: the live pose; continue mode filters it
+        until it takes over (what comes in while it generates is its own doing)."""
+        self._live = msg
+        if self.settings.mode == "continue" and not self.core.generating:
+            self._filtered_at = time.monotonic()
+            self.on_joint_state(msg)
+
+    def on_generate_request(
+        self, request: SetBool.Request, response: SetBool.Response
+    ) -> SetBool.Response:
+        """``true``: start (generate) or take over (continue); ``false``: stop cleanly."""
+        if request.data:
+            try:
+                response.message = self._start_generating()
+                response.success = True
+            except GenerateError as exc:
+                response.success, response.message = False, f"cannot generate: {exc}"
+                self.get_logger().warning(response.message)
+            return response
+        response.success = self.core.stop()
+        response.message = (
+            f"stopping: easing into a held pose over {self.settings.blend_s:g} s"
+            if response.success
+            else "not generating: nothing to stop"
+        )
+        self.get_logger().info(response.message)
+        return response
+
+    def _start_generating(self) -> str:
+        """Start or take over now; what it started from (logged). GenerateError if not."""
+        settings, live = self.settings, self._live
+        if settings.mode == "generate":
+            if live is None:
+                self.core.start()
+                how = f"no live pose on {self._subscription.topic_name}: not blended"
+            else:
+                self.core.start(list(live.name), list(live.position))
+                how = f"fading from the live pose over {settings.blend_s:g} s"
+            self._start_pending = False
+            self._told_left = False
+            frame = settings.start_frame if settings.start_frame >= 0 else None
+            start = (
+                "start_latent"
+                if settings.start_latent
+                else f"training frame {frame}"
+                if frame is not None
+                else f"phase {settings.start_phase:g} of the training sequence"
+            )
+            text = f"generating from {start}; {how}"
+        else:
+            self.core.take_over(self._last, time.monotonic() - self._filtered_at)
+            self._told_left = False
+            text = (
+                "taking over from the filtered latent; fading its offset out over "
+                f"{settings.blend_s:g} s"
+            )
+        self.get_logger().info(text)
+        return text
+
+    def _generate_once(self) -> None:
+        if self._start_pending:
             # A bridge or recorder that joins late would miss the start of the motion.
             if self._pub_command.get_subscription_count() < self._waiting_for:
                 return
-            self._waiting_for = 0
-            self.get_logger().info("generating")
+            # Without the robot's pose the first command could be a jump: wait for one.
+            waited = time.monotonic() - self._created_at
+            if self._live is None and waited < self.settings.live_pose_wait_s:
+                return
+            self._start_generating()
         step = self.core.generate_next()
+        if self.core.left_latents_ and not self._told_left:
+            self._told_left = True
+            self.get_logger().warning(
+                "the rollout left the training latents (the model's motion diverges): "
+                "easing out into a held pose"
+            )
         if step is None:
             return
-        latent, pose = step
-        stamp_ns = self.get_clock().now().nanoseconds
-        if self._pub_latent is not None:
-            self._publish_point(self._pub_latent, self._msg_latent, stamp_ns, latent)
-        self._publish_state(self._pub_latent_state, self._msg_latent_state, stamp_ns, latent)
-        self._publish_state(self._pub_command, self._msg_command, stamp_ns, pose)
+        self._publish_generated(step)
+        if step.final:
+            self.get_logger().info(f"stopped after {self.core.generated} poses: holding the pose")
         if self.core.generated == self.settings.generate_steps:
             self.get_logger().info(f"generated {self.core.generated} poses")
+
+    def _publish_generated(self, step: GeneratedStep) -> None:
+        stamp_ns = self.get_clock().now().nanoseconds
+        if self._pub_latent is not None:
+            self._publish_point(self._pub_latent, self._msg_latent, stamp_ns, step.latent)
+        self._publish_state(self._pub_latent_state, self._msg_latent_state, stamp_ns, step.latent)
+        self._publish_state(self._pub_command, self._msg_command, stamp_ns, step.pose)
+        self._publish_state(self._pub_variance, self._msg_variance, stamp_ns, step.pose_variance)
 
     # -- periodic ------------------------------------------------------------------------
     def publish_markers(self) -> None:

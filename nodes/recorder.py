@@ -192,7 +192,8 @@ class RecorderNode(Node):
         self.received[topic] = 0
         holder: list[Subscription] = []
         callback = self._make_callback(topic, msg_class, holder)
-        subscription = self.create_subscription(msg_class, topic, callback, qos, raw=True)
+        # raw=True hands the callback the serialized bytes (rclpy's stubs say messages)
+        subscription = self.create_subscription(msg_class, topic, callback, qos, raw=True)  # type: ignore[arg-type]
         holder.append(subscription)
         self._subscriptions_by_topic[topic] = (subscription, msg_class)
         self.get_logger().info(f"subscribed to {topic} [{msgtype}], {reason}")

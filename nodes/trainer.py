@@ -23,9 +23,19 @@ same without ROS). A job, not a server: it loads, fits, writes the model file an
   parameters, e.g. ``['sigma=3.5', 'xi2=10.0']``; values are YAML scalars.
 - ``n_components`` (int, default 3): the latent dimension.
 - ``balanced`` (bool, default true): B-GPDM; false: GPDM.
+- ``dynamics_order`` (int, default 1): latent dynamics from the last latent point (1,
+  the paper's) or the last two (2, second-order).
+- ``joint_noise_floor`` (double, default 0.01): the least observation noise (std, rad)
+  the model assumes on any joint (caps W); 0 for none (the paper's model). The
+  reductions' z-score also divides each joint by at least 0.01 rad unless
+  ``reduction_params`` sets ``standardize`` (``nao_gpdm.training.TrainingConfig``).
 - ``n_outer`` (int, default 50) and ``n_inner`` (int, default 10): Algorithm 3's I and L.
 - ``optimizer`` (string, default ``L-BFGS-B``; or ``CG``, ``BFGS``).
 - ``seed`` (int, default 0): seeds the reduction where it is random.
+- ``strict`` (bool, default false): refuse a bag with more than 1 % bad messages
+  (NaN/inf or out-of-range positions, malformed, duplicate or outlier stamps) instead
+  of dropping them and training on the good ones around them
+  (:mod:`nao_gpdm.datasets`).
 - ``wait_for_subscribers`` (int, default 0) and ``wait_for_subscribers_timeout``
   (s, default 5.0): before starting, wait for this many ``/diagnostics``
   subscribers (so a monitor started with it sees every status); on timeout a
@@ -41,7 +51,8 @@ Progress: after each outer iteration a diagnostic_msgs/DiagnosticArray on
 
 Exit codes: 0 when the model and report are written; 64 (EX_USAGE) for a bad
 parameter; 65 (EX_DATAERR) for data that cannot be trained on (no such topic, too
-few frames, a joint missing, a NaN-riddled recording, a fit that fails); 66
+few frames, a joint missing, with ``strict`` a recording with too many bad messages,
+a fit that fails); 66
 (EX_NOINPUT) for a bag that does not exist or cannot be read; 73 (EX_CANTCREAT)
 when the output cannot be written; 130 after SIGINT or SIGTERM, with nothing written.
 """
@@ -77,11 +88,13 @@ from nao_gpdm.nodes._main import (
 from nao_gpdm.reporting import format_duration
 from nao_gpdm.ros_params import NodeParameterError
 from nao_gpdm.training import (
+    PRODUCT_JOINT_NOISE_FLOOR,
     TrainingConfig,
     TrainingConfigError,
     TrainingProgress,
     parse_reduction_params,
     train,
+    with_product_floors,
 )
 from nao_gpdm.training_report import TrainingReport, write_training_report
 
@@ -129,10 +142,17 @@ class TrainerNode(Node):
         )
         declare("n_components", 3, d(description="latent dimension"))
         declare("balanced", True, d(description="B-GPDM (true) or GPDM (false)"))
+        declare("dynamics_order", 1, d(description="1: x_t = f(x_t-1); 2: f(x_t-1, x_t-2)"))
+        declare(
+            "joint_noise_floor",
+            PRODUCT_JOINT_NOISE_FLOOR,
+            d(description="least joint noise std (rad); 0: none"),
+        )
         declare("n_outer", 50, d(description="outer iterations I"))
         declare("n_inner", 10, d(description="optimiser steps per outer iteration L"))
         declare("optimizer", "L-BFGS-B", d(description="L-BFGS-B | CG | BFGS"))
         declare("seed", 0, d(description="seed of random reductions"))
+        declare("strict", False, d(description="refuse bags with > 1% bad messages"))
         declare("wait_for_subscribers", 0, d(description="/diagnostics subscribers to wait for"))
         declare("wait_for_subscribers_timeout", 5.0, d(description="s to wait for them"))
 
@@ -176,14 +196,21 @@ class TrainerNode(Node):
             start_frame=value("start_frame"),
             n_frames=value("n_frames"),
             reduction=value("reduction"),
-            reduction_params=parse_reduction_params(string_array("reduction_params")),
             n_components=value("n_components"),
             balanced=value("balanced"),
+            dynamics_order=value("dynamics_order"),
+            **with_product_floors(
+                parse_reduction_params(string_array("reduction_params")),
+                value("joint_noise_floor"),
+            ),
             n_outer=value("n_outer"),
             n_inner=value("n_inner"),
             optimizer=value("optimizer"),
             seed=value("seed"),
         )
+        self.strict = value("strict")
+        if not isinstance(self.strict, bool):
+            raise NodeParameterError("strict", f"must be true or false, got {self.strict!r}")
         self.status_name = f"trainer: {self.output}"
         self.diagnostics = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, 10)
         self._start = time.monotonic()
@@ -255,7 +282,7 @@ class TrainerNode(Node):
         self.publish_status(
             DiagnosticStatus.OK, f"loading {len(self.bags)} input(s)", {"bags": self.bags}
         )
-        data = load_training_data(self.bags, config)
+        data = load_training_data(self.bags, config, strict=self.strict)
         self.get_logger().info(
             f"training a {config.n_components}-D {'B-GPDM' if config.balanced else 'GPDM'} "
             f"({config.reduction}, I={config.n_outer}, L={config.n_inner}) on "

@@ -40,7 +40,8 @@ def cdr(names, positions, stamp_ns: int) -> bytes:
 
 
 def pose(t_s: float) -> np.ndarray:
-    return np.array([np.sin(3 * t_s), np.cos(2 * t_s), 0.3 * t_s, -0.1 + 0.05 * np.sin(t_s)])
+    # Within the joints' limits (HeadPitch -0.67..0.51): a reading outside is a problem.
+    return np.array([np.sin(3 * t_s), 0.5 * np.cos(2 * t_s), 0.3 * t_s, -0.1 + 0.05 * np.sin(t_s)])
 
 
 class CraftedBag:
@@ -60,20 +61,17 @@ class CraftedBag:
             self.expected.append((problem, self.index))
         self.index += 1
 
-    def good_message(self, stamp: int, order=JOINTS, header_stamp: int | None = None) -> None:
+    def good_message(self, stamp: int, order=JOINTS) -> None:
         values = pose((stamp - T0) / 1e9)
         by_name = dict(zip(JOINTS, values))
         names = list(order)
         # RHipYawPitch carries the (shared) LHipYawPitch angle; anything else is unselected.
         partner = {"RHipYawPitch": by_name["LHipYawPitch"]}
         positions = [by_name.get(n, partner.get(n, np.nan)) for n in names]
-        log_time = stamp + 3_000_000
-        # With a zero header stamp the loader must fall back to the log time.
-        effective = log_time if header_stamp == 0 else stamp
-        stamp_in_header = stamp if header_stamp is None else header_stamp
-        self.good.append((self.index, effective, values))
-        self.put(cdr(names, positions, stamp_in_header), log_time=log_time)
-        self.last_stamp = effective
+        self.good.append((self.index, stamp, values))
+        # Received 3 ms after it was stamped.
+        self.put(cdr(names, positions, stamp), log_time=stamp + 3_000_000)
+        self.last_stamp = stamp
 
 
 def build_crafted(path: Path, seed: int = 3) -> CraftedBag:
@@ -113,9 +111,9 @@ def build_crafted(path: Path, seed: int = 3) -> CraftedBag:
     bag.good_message(next_stamp(0.3))
     for _ in range(15):  # 62..76
         bag.good_message(next_stamp())
-    # 77: stamp 0 in the header: the log time (stamp + 3 ms here) is the message's time.
-    stamp = next_stamp()
-    bag.good_message(stamp - 3_000_000, header_stamp=0)
+    # 77: stamp 0 in the header of a stamped bag: an outlier, dropped (the log time, 3 ms
+    # after the send time, would put it out of step with the others).
+    bag.put(cdr(JOINTS, pose((next_stamp() - T0) / 1e9), 0), t + 3_000_000, ProblemKind.ZERO_STAMP)
     bag.put(cdr(JOINTS, [0.0, np.inf, 0.0, 0.0], next_stamp()), t, ProblemKind.NAN)  # 78
     # 79: extra unselected joint with NaN is fine; 80: RHipYawPitch stands in for the left.
     bag.good_message(next_stamp(), order=(*JOINTS, "LHand"))
@@ -201,7 +199,7 @@ def test_default_joint_names_are_the_first_usable_message(crafted: tuple[Path, C
 def test_synthetic_bag_round_trips_exactly(tmp_path: Path) -> None:
     rng = np.random.default_rng(0)
     times = np.arange(200) / 100.0
-    positions = rng.normal(size=(200, 3))
+    positions = rng.uniform(-0.6, 0.5, size=(200, 3))  # within the limits (+ margin)
     motion = Motion(("HeadYaw", "HeadPitch", "LHipYawPitch"), positions, times, "test")
     write_motion_bag(motion, tmp_path / "m")
     data = load_joint_states(tmp_path / "m")
@@ -235,3 +233,48 @@ def test_bad_requests_are_value_errors(tmp_path: Path, crafted: tuple[Path, Craf
         load_joint_states(path, rate_hz=0)
     with pytest.raises(ValueError, match="duplicate"):
         load_joint_states(path, joint_names=["HeadYaw", "HeadYaw"])
+
+
+def test_out_of_range_positions_are_a_problem_only_when_a_margin_is_given(tmp_path: Path) -> None:
+    bag = CraftedBag(tmp_path / "range")
+    for k in range(10):
+        stamp = T0 + k * 10_000_000
+        if k == 4:
+            # HeadPitch far beyond its upper limit (0.51 rad): 1e308 is finite.
+            bag.put(cdr(JOINTS, [0.0, 1e308, 0.0, 0.0], stamp), stamp, ProblemKind.OUT_OF_RANGE)
+        elif k == 6:
+            # Just inside the margin: a reading, used as it is.
+            values = [0.0, 0.51487 + 0.24, 0.0, 0.0]
+            bag.good.append((bag.index, stamp, np.array(values)))
+            bag.put(cdr(JOINTS, values, stamp), stamp)
+        else:
+            bag.good_message(stamp)
+    bag.writer.close()
+    checked = load_joint_states(bag.writer.path, joint_names=JOINTS, limit_margin_rad=0.25)
+    assert [(p.kind, p.index) for p in checked.problems] == bag.expected
+    assert "HeadPitch=1e+308" in checked.problems[0].detail
+    assert checked.used_count == 9
+    plain = load_joint_states(bag.writer.path, joint_names=JOINTS)
+    assert plain.problems == [] and plain.used_count == 10
+    with pytest.raises(ValueError, match="margin"):
+        load_joint_states(bag.writer.path, limit_margin_rad=-1.0)
+
+
+def test_outlier_and_zero_stamps_are_held_then_dropped_or_start_a_run(tmp_path: Path) -> None:
+    bag = CraftedBag(tmp_path / "stamps")
+    t = T0
+    for k in range(30):
+        t += 10_000_000
+        if k == 10:  # far in the future, received on time
+            far = t + 10**15
+            bag.put(cdr(JOINTS, pose(0.1), far), t, ProblemKind.OUTLIER_STAMP)
+        elif k == 15:  # unstamped in a stamped bag
+            bag.put(cdr(JOINTS, pose(0.15), 0), t, ProblemKind.ZERO_STAMP)
+        else:
+            bag.good_message(t)
+    bag.writer.close()
+    data = load_joint_states(bag.writer.path, joint_names=JOINTS)
+    assert [(p.kind, p.index) for p in data.problems] == bag.expected
+    assert "+1000000.0" in data.problems[0].detail
+    # The good messages around them are one run.
+    assert len(data.segments) == 1 and data.used_count == 28

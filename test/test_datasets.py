@@ -23,8 +23,10 @@ from nao_gpdm.bag.convert import joint_state_cdr, write_motion_bag  # noqa: E402
 from nao_gpdm.bag.msgdefs import message_definition  # noqa: E402
 from nao_gpdm.bag.writer import BagWriter  # noqa: E402
 from nao_gpdm.datasets import (  # noqa: E402
+    MAX_BAD_FRACTION,
     MAX_NAN_FRACTION,
     STATIC_JOINT_STD,
+    BadMessagesError,
     BagNotFoundError,
     JointNotInBagError,
     NaNRecordingError,
@@ -217,6 +219,7 @@ def test_every_input_error_is_a_data_error():
         TooFewFramesError,
         JointNotInBagError,
         NaNRecordingError,
+        BadMessagesError,
     ):
         assert issubclass(cls, TrainingInputError)
     assert issubclass(TrainingInputError, DataError) and issubclass(DataError, ValueError)
@@ -280,7 +283,7 @@ def test_a_joint_that_is_not_recorded(tmp_path, walk):
         load_training_data(path, TrainingConfig(**FAST))
 
 
-def test_nan_messages_over_the_limit(tmp_path, walk):
+def test_nan_messages_over_the_limit_are_refused_only_when_strict(tmp_path, walk):
     positions = walk.positions.copy()
     ankle = walk.joint_names.index("LAnklePitch")
     n_bad = int(MAX_NAN_FRACTION * len(positions)) + 1
@@ -288,9 +291,18 @@ def test_nan_messages_over_the_limit(tmp_path, walk):
     stamps = EPOCH_NS + np.arange(len(positions), dtype=np.int64) * STEP_NS
     bag = write_joint_states(tmp_path / "nan", walk.joint_names, positions, stamps)
     with pytest.raises(NaNRecordingError, match=f"{n_bad} of {len(positions)} messages"):
-        load_motion(bag)
+        load_motion(bag, strict=True)
+    # Without strict they are dropped and bridged: one segment of every frame.
+    motion = load_motion(bag)
+    assert motion.n_frames == len(positions)
+    good = np.isfinite(positions[:, ankle])
+    np.testing.assert_allclose(motion.positions[good], walk.positions[good], atol=1e-12)
+    data = load_training_data(bag, TrainingConfig(**FAST))
+    assert data.sources[0].problems == {"nan": n_bad}
     # Only the modelled joints count.
-    data = load_training_data(bag, TrainingConfig(**FAST, joint_names=("HeadYaw", "HeadPitch")))
+    data = load_training_data(
+        bag, TrainingConfig(**FAST, joint_names=("HeadYaw", "HeadPitch")), strict=True
+    )
     assert data.sources[0].problems == {}
 
 
@@ -301,3 +313,185 @@ def test_nothing_moves(tmp_path):
     bag = write_joint_states(tmp_path / "still", names, rows, stamps)
     with pytest.raises(TrainingInputError, match="moves"):
         load_training_data(bag, TrainingConfig(**FAST))
+
+
+# -- a bag with bad messages interleaved (issue #12) -----------------------------------------
+
+N_GOOD = 600
+#: Kinds that exist only as bytes: they never decode.
+BYTE_KINDS = ("random_bytes", "cut_cdr")
+
+
+def interleaved_bag(path: Path, walk_long: Motion, every: int = 5) -> Path:
+    """N_GOOD good 100 Hz messages, one bad after every ``every`` (each kind in turn,
+    bytes kinds included), stamped between its neighbours and received 0.3 ms after."""
+    from test_streaming_robustness import BAD_KINDS, bad_message
+
+    kinds = (*BAD_KINDS, *BYTE_KINDS)
+    rng = np.random.default_rng(6)
+    names = list(walk_long.joint_names)
+    with BagWriter(path, flush_interval_s=None) as writer:
+        writer.add_topic(
+            "/joint_states",
+            "sensor_msgs/msg/JointState",
+            definition=message_definition("sensor_msgs/msg/JointState", source="typestore"),
+        )
+        for k in range(N_GOOD):
+            stamp = EPOCH_NS + k * STEP_NS
+            pose = walk_long.positions[k]
+            writer.write("/joint_states", joint_state_cdr(names, pose, stamp), stamp + 300_000)
+            if k % every != every - 1:
+                continue
+            kind = kinds[(k // every) % len(kinds)]
+            bad_stamp = stamp + STEP_NS // 2
+            if kind == "random_bytes":
+                data = rng.integers(0, 256, size=int(rng.integers(1, 300)), dtype=np.uint8)
+                payload = data.tobytes()
+            elif kind == "cut_cdr":
+                whole = joint_state_cdr(names, pose, bad_stamp)
+                payload = whole[: len(whole) // 2]
+            else:
+                bad_names, positions, bad_stamp = bad_message(kind, pose, bad_stamp, names)
+                payload = joint_state_cdr(bad_names, positions, bad_stamp)
+            writer.write("/joint_states", payload, stamp + STEP_NS // 2 + 300_000)
+    return path
+
+
+@pytest.fixture(scope="module")
+def walk_long() -> Motion:
+    return synthesize("walk_forward", N_GOOD, seed=5)
+
+
+@pytest.fixture(scope="module")
+def bad_bag(tmp_path_factory, walk_long) -> Path:
+    return interleaved_bag(tmp_path_factory.mktemp("bad") / "interleaved", walk_long)
+
+
+def test_bad_messages_are_dropped_and_the_good_ones_stay_one_segment(bad_bag, walk_long):
+    motion = load_motion(bad_bag)
+    # One segment of every good frame (they lie on the grid: no interpolation needed).
+    assert motion.n_frames == N_GOOD
+    assert motion.source == f"{bad_bag}:/joint_states[0:{N_GOOD + N_GOOD // 5 - 1}]"
+    np.testing.assert_allclose(motion.positions, walk_long.positions, rtol=0, atol=1e-12)
+    data = load_training_data(bad_bag, TrainingConfig(**FAST, joint_names=()))
+    problems = data.sources[0].problems
+    # 13 kinds, 120 bad messages: each counted once, under the reader's name for it.
+    assert sum(problems.values()) == N_GOOD // 5
+    assert set(problems) == {
+        "length_mismatch",  # mismatch
+        "nan",  # all_nan, one_inf
+        "out_of_range",  # huge
+        "empty",
+        "duplicate_joint",  # repeated_names
+        "missing_joint",  # foreign_names, many_joints
+        "zero_stamp",
+        "outlier_stamp",  # far_past, far_future
+        "decode_error",  # random_bytes, cut_cdr
+    }
+    assert problems["outlier_stamp"] == 2 * problems["zero_stamp"]
+
+
+def test_fit_and_train_read_the_same_frames_of_a_bag_with_bad_messages(
+    bad_bag, walk_long, tmp_path, capsys
+):
+    common = ["--train-frames", "300", "-I", "1", "-L", "2"]
+    fitted, trained = tmp_path / "fit.npz", tmp_path / "train.npz"
+    assert cli.main(["fit", str(bad_bag), "--out", str(fitted), *common]) == 0
+    assert cli.main(["train", str(bad_bag), "-o", str(trained), "--quiet", *common]) == 0
+    capsys.readouterr()
+    by_fit, by_train = load_model(fitted), load_model(trained)
+    assert by_fit.metadata_["frames"] == by_train.metadata_["frames"]
+    (frames,) = by_fit.metadata_["frames"]
+    assert (frames["start"], frames["stop"], frames["available_frames"]) == (0, 300, N_GOOD)
+    assert by_fit.joint_names_ == by_train.joint_names_
+    np.testing.assert_allclose(by_fit.latent_, by_train.latent_, rtol=0, atol=1e-12)
+    # The frames are the good messages' own.
+    columns = [walk_long.joint_names.index(n) for n in by_train.joint_names_]
+    np.testing.assert_allclose(
+        by_train.posterior_.centred_poses + by_train.posterior_.mean,
+        walk_long.positions[:300, columns],
+        rtol=0,
+        atol=1e-9,
+    )
+
+
+def test_strict_refuses_a_bag_with_bad_messages_and_names_them(bad_bag, tmp_path, capsys):
+    with pytest.raises(BadMessagesError) as info:
+        load_training_data(bad_bag, TrainingConfig(**FAST), strict=True)
+    # NaN/inf alone are 2 of 13 kinds: 18 of 720 messages, over 1 %.
+    assert isinstance(info.value, NaNRecordingError)
+    assert "of 720 messages" in str(info.value)
+    common = ["--train-frames", "300", "-I", "1", "-L", "2", "--strict"]
+    assert cli.main(["train", str(bad_bag), "-o", str(tmp_path / "m.npz"), *common]) == 2
+    assert "NaN/inf" in capsys.readouterr().err
+    assert not (tmp_path / "m.npz").exists()
+
+
+def test_strict_counts_every_bad_kind_not_only_nan(tmp_path, walk_long):
+    # Outlier stamps only (2 %): refused with strict as BadMessagesError, read without.
+    names = list(walk_long.joint_names)
+    bag = tmp_path / "outliers"
+    with BagWriter(bag, flush_interval_s=None) as writer:
+        writer.add_topic(
+            "/joint_states",
+            "sensor_msgs/msg/JointState",
+            definition=message_definition("sensor_msgs/msg/JointState", source="typestore"),
+        )
+        for k in range(200):
+            stamp = EPOCH_NS + k * STEP_NS
+            pose = walk_long.positions[k]
+            writer.write("/joint_states", joint_state_cdr(names, pose, stamp), stamp)
+            if k in (50, 120, 150, 170):
+                far = stamp - 10**15
+                writer.write("/joint_states", joint_state_cdr(names, pose, far), stamp + 1)
+    assert 4 > MAX_BAD_FRACTION * 204
+    with pytest.raises(BadMessagesError, match="4 outlier_stamp") as info:
+        load_training_data(bag, TrainingConfig(**FAST), strict=True)
+    assert not isinstance(info.value, NaNRecordingError)
+    assert "Without --strict" in str(info.value)
+    data = load_training_data(bag, TrainingConfig(**FAST))
+    assert data.sources[0].problems == {"outlier_stamp": 4}
+    assert data.sources[0].available_frames == 200
+
+
+def test_a_jump_of_the_stamps_starts_a_new_segment_and_loses_nothing(tmp_path, walk_long):
+    # A bag recorded from a player looping without restamp: 150 messages twice.
+    names = list(walk_long.joint_names)
+    bag = tmp_path / "looped"
+    with BagWriter(bag, flush_interval_s=None) as writer:
+        writer.add_topic(
+            "/joint_states",
+            "sensor_msgs/msg/JointState",
+            definition=message_definition("sensor_msgs/msg/JointState", source="typestore"),
+        )
+        for k in range(300):
+            stamp = EPOCH_NS + (k % 150) * STEP_NS
+            received = EPOCH_NS + 10**12 + k * STEP_NS
+            pose = walk_long.positions[k % 150]
+            writer.write("/joint_states", joint_state_cdr(names, pose, stamp), received)
+    from nao_gpdm.bag.dataset import load_joint_states
+
+    data = load_joint_states(bag, joint_names=names)
+    assert [s.n_frames for s in data.segments] == [150, 150]
+    assert [(p.kind.value, p.index, p.dropped) for p in data.problems] == [("time_jump", 150, 0)]
+    assert data.used_count == 300
+    np.testing.assert_allclose(data.segments[1].positions, walk_long.positions[:150], atol=1e-12)
+
+
+def test_an_unstamped_bag_is_timed_by_its_log_times(tmp_path, walk_long):
+    names = list(walk_long.joint_names)
+    log_times = EPOCH_NS + np.cumsum(np.full(120, STEP_NS))
+    bag = tmp_path / "unstamped"
+    with BagWriter(bag, flush_interval_s=None) as writer:
+        writer.add_topic(
+            "/joint_states",
+            "sensor_msgs/msg/JointState",
+            definition=message_definition("sensor_msgs/msg/JointState", source="typestore"),
+        )
+        for k, log_time in enumerate(log_times):
+            writer.write(
+                "/joint_states", joint_state_cdr(names, walk_long.positions[k], 0), int(log_time)
+            )
+    motion = load_motion(bag)
+    assert motion.n_frames == 120
+    np.testing.assert_allclose(motion.positions, walk_long.positions[:120], atol=1e-12)

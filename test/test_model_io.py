@@ -136,12 +136,14 @@ def test_a_second_order_model_round_trips(tmp_path, tiny_walk):
 
 
 def test_a_file_of_the_previous_layout_loads(tmp_path, tiny_model_path):
-    """Files written before second-order dynamics and kernel parameters existed have no
-    ``dynamics_order``, ``reconstruction_kernel`` or ``dynamics_kernel`` parameters."""
+    """Version 1 files (written before this session's changes) have no header digest
+    and no ``dynamics_order``, ``joint_noise_floor``, ``reconstruction_kernel`` or
+    ``dynamics_kernel`` parameters."""
     with np.load(tiny_model_path, allow_pickle=False) as archive:
-        members = {name: archive[name] for name in archive.files}
+        members = {name: archive[name] for name in archive.files if name != "header_sha256"}
     header = json.loads(members["header"].tobytes().decode("utf-8"))
-    for key in ("dynamics_order", "reconstruction_kernel", "dynamics_kernel"):
+    header["format_version"] = 1
+    for key in ("dynamics_order", "joint_noise_floor", "reconstruction_kernel", "dynamics_kernel"):
         del header["params"][key]
     members["header"] = np.frombuffer(json.dumps(header).encode("utf-8"), dtype=np.uint8)
     old = tmp_path / "old.npz"
@@ -150,3 +152,11 @@ def test_a_file_of_the_previous_layout_loads(tmp_path, tiny_model_path):
     assert loaded.dynamics_order == 1
     poses = current.reconstruct()[:30]
     np.testing.assert_array_equal(loaded.predict_ahead(poses, 2), current.predict_ahead(poses, 2))
+
+
+def test_a_version_2_file_without_its_header_digest_is_refused(tmp_path, tiny_model_path):
+    with np.load(tiny_model_path, allow_pickle=False) as archive:
+        members = {name: archive[name] for name in archive.files if name != "header_sha256"}
+    np.savez(tmp_path / "stripped.npz", **members)
+    with pytest.raises(ModelFileError, match="checksum is missing"):
+        load_model(tmp_path / "stripped.npz")

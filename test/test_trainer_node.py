@@ -197,6 +197,8 @@ def test_bad_data_is_exit_65_with_an_error_status(tmp_path):
             f"bags:=['{bag}']",
             f"output:={tmp_path / 'm.npz'}",
             "n_frames:=100",
+            # NaN messages are dropped by default; strict keeps the refusal
+            "strict:=true",
             "wait_for_subscribers:=1",
             "wait_for_subscribers_timeout:=30.0",
         )

@@ -4,14 +4,32 @@
 message's positions by joint name (:class:`nao_gpdm.joints.JointMapper`, so the
 Hip-YawPitch pair folds), and resamples every gap-free run of good messages
 onto a uniform grid by linear interpolation. Nothing is dropped silently: each
-message that is not used, and each gap that splits a run, is a :class:`Problem`.
+message that is not used, and each gap or jump that splits a run, is a
+:class:`Problem`. The rules are the live predictor's
+(:meth:`nao_gpdm.streaming.StreamPredictor.process`), with the log (receive)
+time as the arrival time and ``max_gap_s`` as the gap, so a bag trains on the
+messages the predictor would have used.
 
-Time of a message: its ``header.stamp`` when non-zero, else its log (receive)
-time. A message is checked in this order and dropped at the first failure:
-decode_error, empty, length_mismatch (``name`` vs ``position``), duplicate_joint,
-missing_joint, nan (NaN/inf in a selected joint), duplicate_stamp (same time as
-the previous kept message), non_monotonic (earlier than it). A step between kept
-messages longer than ``max_gap_s`` is a ``gap`` (nothing dropped; the run ends).
+Content, checked first and in this order (the message is dropped at the first
+failure; a bad message never touches the timing): decode_error, empty,
+length_mismatch (``name`` vs ``position``), duplicate_joint, missing_joint, nan
+(NaN/inf in a selected joint), out_of_range (with ``limit_margin_rad`` given, as the
+data road gives it: a selected joint more than that outside its limits,
+:func:`nao_gpdm.streaming.position_bounds`).
+
+Time (:class:`nao_gpdm.streaming.StampTimeline`): a message's time is its
+``header.stamp``; a bag whose messages are all unstamped (stamp 0) is timed by
+the log time. A message at the time of the previous used one is a
+duplicate_stamp, one earlier by at most ``max_gap_s`` non_monotonic. A step
+longer than ``max_gap_s`` that the log time shows too is a ``gap`` (nothing
+dropped; the run ends). A zero stamp in a stamped bag (zero_stamp) and any other
+stamp off the timeline (outlier_stamp: far earlier, or far later than the log
+time says) are dropped without moving the timeline, unless the next message
+continues from it: then the stamps jumped there (a loop without restamping, a
+simulator restart), a ``time_jump`` ends the run (nothing dropped) and the new
+run starts with that message. So the good messages stay one run wherever their
+stamps are continuous, whatever is interleaved.
+
 A run too short for ``min_frames`` grid points is a ``short_segment`` (its
 messages dropped). Segments never span two bags.
 
@@ -29,7 +47,7 @@ from __future__ import annotations
 
 import os
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from enum import StrEnum
 from pathlib import Path
@@ -37,10 +55,12 @@ from typing import Any
 
 import numpy as np
 
+from nao_gpdm.bag.errors import BagReadError, MetadataError
 from nao_gpdm.bag.msgdefs import deserialize_cdr
-from nao_gpdm.bag.reader import bag_info, read_messages
+from nao_gpdm.bag.reader import BagInfo, BagMessage, bag_info, read_messages
 from nao_gpdm.joints import JointMapper, MissingJointError
 from nao_gpdm.motion import Motion
+from nao_gpdm.streaming import StampTimeline, StampVerdict, position_bounds
 
 JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
 _NS = 1_000_000_000
@@ -55,10 +75,23 @@ class ProblemKind(StrEnum):
     DUPLICATE_JOINT = "duplicate_joint"
     MISSING_JOINT = "missing_joint"
     NAN = "nan"
+    OUT_OF_RANGE = "out_of_range"
     DUPLICATE_STAMP = "duplicate_stamp"
     NON_MONOTONIC = "non_monotonic"
+    ZERO_STAMP = "zero_stamp"
+    OUTLIER_STAMP = "outlier_stamp"
     GAP = "gap"
+    TIME_JUMP = "time_jump"
     SHORT_SEGMENT = "short_segment"
+
+
+#: The kinds that drop a message for what it holds or how it is stamped (not gaps,
+#: jumps or short segments): what ``--strict`` counts.
+BAD_MESSAGE_KINDS = frozenset(ProblemKind) - {
+    ProblemKind.GAP,
+    ProblemKind.TIME_JUMP,
+    ProblemKind.SHORT_SEGMENT,
+}
 
 
 @dataclass(frozen=True)
@@ -145,11 +178,6 @@ def _header_stamp_ns(message: Any) -> int:
     return int(stamp.sec) * _NS + int(stamp.nanosec)
 
 
-def _stamp_ns(message: object, log_time_ns: int) -> int:
-    stamp_ns = _header_stamp_ns(message)
-    return stamp_ns if stamp_ns != 0 else log_time_ns
-
-
 @dataclass(frozen=True)
 class StampedMessage:
     """A decoded message with its ``header.stamp`` (as recorded, 0 stays 0) and log time."""
@@ -157,6 +185,43 @@ class StampedMessage:
     stamp_ns: int
     log_time_ns: int
     message: Any
+
+
+def _unreadable(path: str | os.PathLike[str], exc: Exception) -> BagReadError:
+    return BagReadError(f"{path} is corrupt or unreadable: {type(exc).__name__}: {exc}")
+
+
+def checked_bag_info(path: str | os.PathLike[str]) -> BagInfo:
+    """:func:`nao_gpdm.bag.reader.bag_info`, where whatever a corrupt bag makes the parsers
+    raise is a :class:`~nao_gpdm.bag.errors.BagReadError` (or its MetadataError).
+
+    Raises:
+        nao_gpdm.bag.errors.BagReadError: the bag cannot be read.
+        nao_gpdm.bag.errors.MetadataError: its metadata.yaml is unusable.
+    """
+    try:
+        return bag_info(path)
+    except (BagReadError, MetadataError):
+        raise
+    except Exception as exc:  # noqa: BLE001 - yaml, mcap and the decompressors raise many kinds
+        raise _unreadable(path, exc) from exc
+
+
+def read_topic_messages(path: str | os.PathLike[str], topic: str) -> Iterator[BagMessage]:
+    """The messages of ``topic`` in file order (:func:`nao_gpdm.bag.reader.read_messages`),
+    where whatever a corrupt file makes the MCAP parser or a decompressor raise (measured
+    by bit flips: ZstdError, lz4's RuntimeError, KeyError, MemoryError, OSError) is a
+    :class:`~nao_gpdm.bag.errors.BagReadError`.
+
+    Raises:
+        nao_gpdm.bag.errors.BagReadError: a file of the bag cannot be read.
+    """
+    try:
+        yield from read_messages(path, topics=[topic])
+    except BagReadError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - see the docstring
+        raise _unreadable(path, exc) from exc
 
 
 def read_stamped(path: str | os.PathLike[str], topic: str, msgtype: str) -> list[StampedMessage]:
@@ -186,6 +251,54 @@ def _resample(run: _Run, origin_ns: int, rate_hz: float) -> tuple[np.ndarray, np
     return grid, out
 
 
+# Verdicts after which a held outlier may still start a run (the timeline keeps it).
+_KEEPS_HELD = (StampVerdict.JUMP, StampVerdict.DUPLICATE, StampVerdict.OUT_OF_ORDER)
+
+
+@dataclass(frozen=True)
+class _Held:
+    """A message held as an outlier stamp: reported, or the start of a run after a jump."""
+
+    index: int
+    time_ns: int
+    values: np.ndarray
+    kind: ProblemKind
+    detail: str
+
+
+def _decode_values(
+    data: bytes, names: tuple[str, ...] | None, mappers: dict[tuple[str, ...], JointMapper]
+) -> tuple[ProblemKind, str] | tuple[Any, tuple[str, ...], np.ndarray]:
+    """A message's content checked: ``(kind, detail)`` of its problem, or ``(decoded,
+    its names, the selected values)``."""
+    try:
+        decoded = deserialize_cdr(data, JOINT_STATE_TYPE)
+    except Exception as exc:  # noqa: BLE001 - any undecodable payload is reported
+        return ProblemKind.DECODE_ERROR, f"{len(data)} bytes do not decode as JointState: {exc}"
+    source_names = tuple(decoded.name)
+    positions = np.asarray(decoded.position, dtype=np.float64)
+    if not source_names and positions.size == 0:
+        return ProblemKind.EMPTY, "no names and no positions"
+    if len(source_names) != positions.size:
+        return (
+            ProblemKind.LENGTH_MISMATCH,
+            f"{len(source_names)} names but {positions.size} positions",
+        )
+    repeated = sorted(n for n, c in Counter(source_names).items() if c > 1)
+    if repeated:
+        return ProblemKind.DUPLICATE_JOINT, f"joint name(s) repeated: {', '.join(repeated)}"
+    wanted = source_names if names is None else names
+    mapper = mappers.get(source_names)
+    if mapper is None:
+        try:
+            mapper = JointMapper(source_names, wanted)
+        except MissingJointError as exc:
+            return ProblemKind.MISSING_JOINT, f"missing joint(s): {', '.join(exc.missing)}"
+        if len(mappers) < 64:  # a bag of random names must not fill memory
+            mappers[source_names] = mapper
+    return decoded, source_names, mapper(positions)
+
+
 def load_joint_states(
     paths: str | os.PathLike[str] | Sequence[str | os.PathLike[str]],
     topic: str = "/joint_states",
@@ -193,11 +306,21 @@ def load_joint_states(
     rate_hz: float = 100.0,
     max_gap_s: float = 0.1,
     min_frames: int = 2,
+    limit_margin_rad: float | None = None,
 ) -> BagDataset:
     """Read ``topic`` (sensor_msgs/JointState) of the bags into uniformly sampled segments.
 
     ``joint_names`` None takes the names of the first usable message, in its order.
-    Raises ValueError when a bag lacks the topic or holds another type on it.
+    ``limit_margin_rad`` None: any finite position is used (a plain reader, as ``nao-gpdm
+    bag check`` wants it); a number: the predictor's value rule too (out_of_range), as
+    :mod:`nao_gpdm.datasets` reads bags for training (with
+    :data:`~nao_gpdm.streaming.LIMIT_MARGIN_RAD`).
+
+    Raises:
+        ValueError: a bad argument, or a bag that lacks the topic or holds another type on it.
+        nao_gpdm.bag.errors.BagReadError: a bag that cannot be read (a subclass of
+            ValueError; :class:`~nao_gpdm.bag.errors.IncompleteBagError` for one a killed
+            recorder left).
     """
     rate_hz = float(rate_hz)
     if not np.isfinite(rate_hz) or rate_hz <= 0:
@@ -217,13 +340,17 @@ def load_joint_states(
         raise ValueError("joint_names is empty")
     if names is not None:
         JointMapper(names, names)  # rejects duplicate names up front
+    check_range = limit_margin_rad is not None
+    margin = float(limit_margin_rad) if limit_margin_rad is not None else 0.0
+    position_bounds((), margin)  # checks the margin
+    bounds = None if names is None else position_bounds(names, margin)
     max_gap_ns = int(round(max_gap_s * _NS))
 
     problems: list[Problem] = []
     runs: list[tuple[str, _Run]] = []
     message_count = 0
     for bag in bag_paths:
-        info = bag_info(bag)
+        info = checked_bag_info(bag)
         try:
             entry = info.topic(topic)
         except KeyError as exc:
@@ -232,8 +359,9 @@ def load_joint_states(
             raise ValueError(f"{bag}: topic {topic} has type {entry.type}, not {JOINT_STATE_TYPE}")
         bag_name = str(bag)
         mappers: dict[tuple[str, ...], JointMapper] = {}
+        timeline = StampTimeline(max_gap_ns)
         run: _Run | None = None
-        last_ns: int | None = None
+        held: _Held | None = None
         last_values: np.ndarray | None = None
 
         def report(
@@ -241,73 +369,97 @@ def load_joint_states(
         ) -> None:
             problems.append(Problem(kind, bag_name, topic, index, time_ns, detail, dropped))  # noqa: B023
 
-        for index, message in enumerate(read_messages(bag, topics=[topic])):
+        def extend(index: int, time_ns: int, values: np.ndarray) -> None:
+            nonlocal run
+            if run is None:
+                run = _Run(first_index=index)
+            run.indices.append(index)
+            run.times_ns.append(time_ns)
+            run.values.append(values)
+
+        def end_run() -> None:
+            nonlocal run
+            if run is not None:
+                runs.append((bag_name, run))  # noqa: B023
+            run = None
+
+        for index, message in enumerate(read_topic_messages(bag, topic)):
             message_count += 1
-            try:
-                decoded = deserialize_cdr(message.data, JOINT_STATE_TYPE)
-            except Exception as exc:  # noqa: BLE001 - any undecodable payload is reported
-                detail = f"{len(message.data)} bytes do not decode as JointState: {exc}"
-                report(ProblemKind.DECODE_ERROR, index, message.log_time_ns, detail)
+            checked = _decode_values(message.data, names, mappers)
+            if len(checked) == 2:  # (ProblemKind, detail)
+                kind, detail = checked
+                report(kind, index, message.log_time_ns, detail)
                 continue
-            time_ns = _stamp_ns(decoded, message.log_time_ns)
-            source_names = tuple(decoded.name)
-            positions = np.asarray(decoded.position, dtype=np.float64)
-            if not source_names and positions.size == 0:
-                report(ProblemKind.EMPTY, index, time_ns, "no names and no positions")
-                continue
-            if len(source_names) != positions.size:
-                detail = f"{len(source_names)} names but {positions.size} positions"
-                report(ProblemKind.LENGTH_MISMATCH, index, time_ns, detail)
-                continue
-            repeated = sorted(n for n, c in Counter(source_names).items() if c > 1)
-            if repeated:
-                detail = f"joint name(s) repeated: {', '.join(repeated)}"
-                report(ProblemKind.DUPLICATE_JOINT, index, time_ns, detail)
-                continue
+            decoded, source_names, values = checked
+            stamp_ns = _header_stamp_ns(decoded)
+            time_ns = stamp_ns or message.log_time_ns
             if names is None:
                 names = source_names
-            mapper = mappers.get(source_names)
-            if mapper is None:
-                try:
-                    mapper = JointMapper(source_names, names)
-                except MissingJointError as exc:
-                    detail = f"missing joint(s): {', '.join(exc.missing)}"
-                    report(ProblemKind.MISSING_JOINT, index, time_ns, detail)
-                    continue
-                mappers[source_names] = mapper
-            values = mapper(positions)
+                bounds = position_bounds(names, margin)
+            assert bounds is not None
             bad = ~np.isfinite(values)
             if bad.any():
                 joints = [f"{n}={v}" for n, v, b in zip(names, values, bad) if b]
                 report(ProblemKind.NAN, index, time_ns, "non-finite " + ", ".join(joints))
                 continue
-            if last_ns is not None and time_ns == last_ns:
+            outside = (values < bounds[0]) | (values > bounds[1])
+            if check_range and outside.any():
+                joints = [f"{n}={v:.6g}" for n, v, b in zip(names, values, outside) if b]
+                detail = f"more than {limit_margin_rad:g} outside the limits: " + ", ".join(joints)
+                report(ProblemKind.OUT_OF_RANGE, index, time_ns, detail)
+                continue
+
+            reference_ns = timeline.reference_ns
+            verdict, time_ns = timeline.classify(stamp_ns, message.log_time_ns)
+            if held is not None and verdict not in _KEEPS_HELD:
+                # The held message was a lone outlier (or another one replaced it).
+                report(held.kind, held.index, held.time_ns, held.detail)
+                held = None
+            if verdict is StampVerdict.DUPLICATE:
                 same = last_values is not None and np.array_equal(values, last_values)
                 detail = "same stamp as the previous message" + (
                     " (identical positions)" if same else " (different positions)"
                 )
                 report(ProblemKind.DUPLICATE_STAMP, index, time_ns, detail)
                 continue
-            if last_ns is not None and time_ns < last_ns:
-                detail = f"{(last_ns - time_ns) / 1e6:.3f} ms before the previous message"
+            if verdict is StampVerdict.OUT_OF_ORDER:
+                assert reference_ns is not None
+                detail = f"{(reference_ns - time_ns) / 1e6:.3f} ms before the previous message"
                 report(ProblemKind.NON_MONOTONIC, index, time_ns, detail)
                 continue
-            if run is not None and last_ns is not None and time_ns - last_ns > max_gap_ns:
+            if verdict in (StampVerdict.OUTLIER, StampVerdict.ZERO):
+                assert reference_ns is not None
+                if verdict is StampVerdict.ZERO:
+                    kind, detail = ProblemKind.ZERO_STAMP, "stamp 0 (unset) in a stamped bag"
+                else:
+                    offset = (time_ns - reference_ns) / _NS
+                    kind = ProblemKind.OUTLIER_STAMP
+                    detail = f"stamp {offset:+.3f} s from the previous message, off the timeline"
+                held = _Held(index, time_ns, values, kind, detail)
+                continue
+            if verdict is StampVerdict.PAUSE and run is not None:
+                assert reference_ns is not None
                 detail = (
-                    f"{(time_ns - last_ns) / 1e6:.3f} ms since the previous message "
+                    f"{(time_ns - reference_ns) / 1e6:.3f} ms since the previous message "
                     f"(max_gap_s={max_gap_s:g})"
                 )
                 report(ProblemKind.GAP, index, time_ns, detail, dropped=0)
-                runs.append((bag_name, run))
-                run = None
-            if run is None:
-                run = _Run(first_index=index)
-            run.indices.append(index)
-            run.times_ns.append(time_ns)
-            run.values.append(values)
-            last_ns, last_values = time_ns, values
-        if run is not None:
-            runs.append((bag_name, run))
+                end_run()
+            if verdict is StampVerdict.JUMP:
+                assert held is not None and reference_ns is not None
+                detail = (
+                    f"the stamps jumped {(held.time_ns - reference_ns) / 1e9:+.3f} s "
+                    "(two messages agree); a new run starts"
+                )
+                report(ProblemKind.TIME_JUMP, held.index, held.time_ns, detail, dropped=0)
+                end_run()
+                extend(held.index, held.time_ns, held.values)
+                held = None
+            extend(index, time_ns, values)
+            last_values = values
+        if held is not None:
+            report(held.kind, held.index, held.time_ns, held.detail)
+        end_run()
 
     kept: list[tuple[str, _Run]] = []
     for bag_name, run in runs:

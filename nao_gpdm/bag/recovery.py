@@ -168,7 +168,7 @@ class _Salvager:
 def _salvage(src: Path, dst: Path) -> FileRecovery:
     size = src.stat().st_size
     report = FileRecovery(path=src.name, status="recovered", message_count=0)
-    with open(src, "rb") as stream, open(dst, "xb") as out_raw:
+    with open(src, "rb") as stream, open(dst, "xb", buffering=0) as out_raw:
         out = io.BufferedWriter(out_raw)
         salvager = _Salvager(out)
         good = 0

@@ -71,7 +71,7 @@ def _train_one(bag: str, model_path: str, config_fields: dict[str, Any]) -> dict
     report = write_training_report(model, data, model_path)
     return {
         "model": model_path,
-        "joint_names": list(model.joint_names_),
+        "joint_names": list(model.joint_names_ or ()),
         "rate_hz": float(data.rate_hz),
         "fit_time_s": float(model.fit_time_s_),
         "evaluations": int(model.n_evaluations_),
@@ -116,7 +116,7 @@ def _figures(
             times[keep],
             truth[keep],
             predicted[keep],
-            list(model.joint_names_),
+            list(model.joint_names_ or ()),
             path=out / f"{name}_predicted_vs_recorded.png",
             title=f"{name}: recorded (purple) vs predicted one step ahead (green), held-out",
             restored_label="predicted",

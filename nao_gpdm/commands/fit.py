@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import Any
 
 # TrainingConfig field -> the option that sets it, so an error names what to change.
 OPTION_FOR_FIELD = {
@@ -24,6 +25,8 @@ OPTION_FOR_FIELD = {
     "reduction_params": "--kernel-param",
     "n_components": "--dims",
     "balanced": "--model",
+    "dynamics_order": "--dynamics-order",
+    "joint_noise_floor": "--joint-noise-floor",
     "n_outer": "--iterations",
     "n_inner": "--inner",
     "optimizer": "--optimizer",
@@ -35,6 +38,7 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     """The fitting options, shared by every command that fits a model."""
     from nao_gpdm.gpdm import OPTIMIZERS
     from nao_gpdm.reduction import REDUCTION_NAMES
+    from nao_gpdm.training import PRODUCT_JOINT_NOISE_FLOOR
 
     group = parser.add_argument_group("model")
     group.add_argument(
@@ -67,6 +71,28 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument("--dims", type=int, default=3, help="latent dimension (default: 3)")
     group.add_argument("--model", choices=("bgpdm", "gpdm"), default="bgpdm", help="default: bgpdm")
     group.add_argument(
+        "--dynamics-order",
+        type=int,
+        choices=(1, 2),
+        default=1,
+        help="latent dynamics x_t = f(x_t-1) (1, the paper's) or f(x_t-1, x_t-2) (2)",
+    )
+    group.add_argument(
+        "--joint-noise-floor",
+        type=float,
+        default=PRODUCT_JOINT_NOISE_FLOOR,
+        metavar="RAD",
+        help="least observation noise (std, rad) assumed on any joint; caps W so a joint "
+        f"that jitters by encoder counts does not weigh like motion (default: "
+        f"{PRODUCT_JOINT_NOISE_FLOOR}; 0: none)",
+    )
+    group.add_argument(
+        "--paper",
+        action="store_true",
+        help="the paper's model: no joint noise floor, and the reductions' plain z-score "
+        "(no scale floor) unless --kernel-param standardize=... says otherwise",
+    )
+    group.add_argument(
         "--iterations", "-I", type=int, default=50, help="outer iterations I (default: 50)"
     )
     group.add_argument(
@@ -79,6 +105,12 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     )
     group.add_argument(
         "--rate", type=float, default=100.0, help="resampling rate for bags/.motion (Hz)"
+    )
+    group.add_argument(
+        "--strict",
+        action="store_true",
+        help="refuse a bag with more than 1%% bad messages (NaN, malformed, outlier stamps, "
+        "...) instead of dropping them and training on the good ones",
     )
 
 
@@ -111,8 +143,19 @@ def config_from_args(args: argparse.Namespace, joint_names: tuple[str, ...] | No
     """
     from nao_gpdm.datasets import parse_joint_spec
     from nao_gpdm.exceptions import ParameterError
-    from nao_gpdm.training import TrainingConfig, TrainingConfigError, parse_reduction_params
+    from nao_gpdm.training import (
+        TrainingConfig,
+        TrainingConfigError,
+        parse_reduction_params,
+        with_product_floors,
+    )
 
+    params = parse_reduction_params(args.kernel_param)
+    floors: dict[str, Any]
+    if args.paper:
+        floors = {"reduction_params": params, "joint_noise_floor": None}
+    else:
+        floors = with_product_floors(params, args.joint_noise_floor)
     try:
         return TrainingConfig(
             topic=args.topic,
@@ -121,9 +164,10 @@ def config_from_args(args: argparse.Namespace, joint_names: tuple[str, ...] | No
             start_frame=args.start_frame,
             n_frames=args.train_frames,
             reduction=args.reduction,
-            reduction_params=parse_reduction_params(args.kernel_param),
             n_components=args.dims,
             balanced=args.model == "bgpdm",
+            dynamics_order=args.dynamics_order,
+            **floors,
             n_outer=args.iterations,
             n_inner=args.inner,
             optimizer=args.optimizer,
@@ -146,7 +190,7 @@ def run(args: argparse.Namespace) -> int:
 
     # 'default' here keeps the default joints the input has (train requires all 23).
     joint_names = select_joints(recorded_joint_names(args.input, args.topic), args.joints)
-    data = load_training_data([args.input], config_from_args(args, joint_names))
+    data = load_training_data([args.input], config_from_args(args, joint_names), strict=args.strict)
     model = train(data)
     report = evaluate_training(model, data)
     name = args.input.stem or args.input.name

@@ -53,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
         raise ParameterError("--output", f"the model file must end in .npz, got {args.output}")
     config = config_from_args(args)
     start = time.perf_counter()
-    data = load_training_data(args.inputs, config)
+    data = load_training_data(args.inputs, config, strict=args.strict)
     kind = "B-GPDM" if config.balanced else "GPDM"
     print(
         f"training a {config.n_components}-D {kind} ({config.reduction} initialisation, "

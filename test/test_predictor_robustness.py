@@ -1,0 +1,224 @@
+"""The predictor node over DDS on a bad stream: stamps that jump, a zero stamp, raw garbage.
+
+One predictor process runs with ``use_sim_time``; the probe (an rclpy node in this
+process, on its own loopback domain) publishes ``/clock`` and, in four phases,
+JointStates of the tiny walk:
+
+A. 30 stamped messages (stamp = sim time), one with a zero stamp among them, random
+   bytes and a JointState CDR cut in half (published raw: rmw cannot decode them);
+B. 30 more;
+C. 30 stamped 100 s earlier (a bag looped without ``restamp``): the first is held,
+   the next confirms the jump and predictions resume;
+D. 20 unstamped ones: the first is held, then they are timed on arrival, which under
+   ``use_sim_time`` is the sim clock (1000 s and on), not the wall clock.
+
+Every valid stamped message but C's first must get its prediction (stamp + one step),
+and the diagnostics and the log must say what happened, once per kind.
+"""
+
+from __future__ import annotations
+
+import signal
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rclpy")
+
+from ros_helpers import REPO_ROOT, next_domain_id, node_command, ros_args, ros_process  # noqa: E402
+from ros_probe import InProcessNode  # noqa: E402
+
+from nao_gpdm.joints import DEFAULT_JOINT_NAMES  # noqa: E402
+
+NAMES = list(DEFAULT_JOINT_NAMES)
+STEP_NS = 10_000_000
+_NS = 1_000_000_000
+SIM0_NS = 1000 * _NS  # the sim clock's start: far from the wall clock's 1.7e9 s
+JUMP_NS = 100 * _NS
+COMMAND = "/predictor/next_joint_command"
+
+
+def _ns(stamp: Any) -> int:
+    return stamp.sec * _NS + stamp.nanosec
+
+
+class SimProbe(InProcessNode):
+    """Publishes /clock and /joint_states (messages or raw bytes), records the outputs."""
+
+    def __init__(self, domain_id: int) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from rosgraph_msgs.msg import Clock
+        from sensor_msgs.msg import JointState
+
+        super().__init__(domain_id, "robustness_probe")
+        qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+        self.states = self.node.create_publisher(JointState, "/joint_states", qos)
+        self.clock = self.node.create_publisher(Clock, "/clock", 10)
+        self.received: dict[str, list[Any]] = {COMMAND: [], "/diagnostics": []}
+        self.subscriptions = [
+            self.node.create_subscription(JointState, COMMAND, self._keep(COMMAND), qos),
+            self.node.create_subscription(
+                DiagnosticArray, "/diagnostics", self._keep("/diagnostics"), qos
+            ),
+        ]
+        self.start()
+
+    def _keep(self, topic: str) -> Callable[[Any], None]:
+        def keep(message: Any) -> None:
+            with self._lock:
+                self.received[topic].append(message)
+
+        return keep
+
+    def get(self, topic: str) -> list[Any]:
+        with self._lock:
+            return list(self.received[topic])
+
+    def wait_for(self, what: str, condition: Callable[[], Any], timeout: float = 30.0) -> Any:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            value = condition()
+            if value:
+                return value
+            time.sleep(0.02)
+        raise TimeoutError(f"timed out waiting for {what}")
+
+    def tick(self, sim_ns: int) -> None:
+        from rosgraph_msgs.msg import Clock
+
+        message = Clock()
+        message.clock.sec, message.clock.nanosec = divmod(sim_ns, _NS)
+        self.clock.publish(message)
+
+    def send(self, positions: np.ndarray, stamp_ns: int) -> None:
+        self.states.publish(self.joint_state(positions, stamp_ns))
+
+    @staticmethod
+    def joint_state(positions: np.ndarray, stamp_ns: int) -> Any:
+        from sensor_msgs.msg import JointState
+
+        message = JointState()
+        message.header.stamp.sec, message.header.stamp.nanosec = divmod(stamp_ns, _NS)
+        message.name = NAMES
+        message.position = [float(p) for p in positions]
+        return message
+
+
+def _diagnostics(array: Any) -> dict[str, str]:
+    (status,) = [s for s in array.status if s.name.endswith(": prediction")]
+    return {kv.key: kv.value for kv in status.values}
+
+
+def test_predictions_resume_after_a_jump_a_zero_stamp_and_garbage_under_sim_time(
+    tiny_model_path: Path, tiny_walk: np.ndarray
+) -> None:
+    from rclpy.serialization import serialize_message
+
+    poses = tiny_walk[200:400]
+    argv = node_command("predictor") + [
+        "--ros-args",
+        "--params-file",
+        str(REPO_ROOT / "config" / "predictor.yaml"),
+        *ros_args(model=str(tiny_model_path), use_sim_time=True, diagnostics_period_s=0.2)[1:],
+    ]
+    domain = next_domain_id()
+    probe = SimProbe(domain)
+    sim = SIM0_NS
+    sent: dict[str, list[int]] = {"stamped": [], "held": []}
+    rng = np.random.default_rng(1)
+
+    def step(positions: np.ndarray | None, stamp_ns: int | None, kind: str = "stamped") -> None:
+        nonlocal sim
+        sim += STEP_NS
+        probe.tick(sim)
+        time.sleep(0.003)  # the clock first, as a simulator publishes it
+        if positions is not None and stamp_ns is not None:
+            probe.send(positions, stamp_ns)
+            sent[kind].append(stamp_ns)
+        time.sleep(0.007)
+
+    try:
+        with ros_process(argv, domain, "predictor") as node:
+            node.wait_for_line("filter: model")
+            probe.wait_for(
+                "the predictor to match the probe",
+                lambda: (
+                    probe.states.get_subscription_count() >= 1
+                    and all(s.get_publisher_count() >= 1 for s in probe.subscriptions)
+                ),
+            )
+            for _ in range(5):  # the clock runs before the motion starts
+                step(None, None)
+            # -- A: stamped, with a zero stamp and raw garbage among them ----------------
+            for k in range(30):
+                step(poses[k], sim + STEP_NS)
+                if k == 10:
+                    probe.send(poses[k], 0)  # valid but unstamped: an outlier here
+                if k == 20:
+                    probe.states.publish(rng.integers(0, 256, 64, dtype=np.uint8).tobytes())
+                    whole = serialize_message(probe.joint_state(poses[k], sim))
+                    probe.states.publish(whole[: len(whole) // 2])
+            # -- B: on ------------------------------------------------------------------
+            for k in range(30, 60):
+                step(poses[k], sim + STEP_NS)
+            # -- C: the stamps jump back 100 s ------------------------------------------
+            for k in range(60, 90):
+                step(poses[k], sim + STEP_NS - JUMP_NS, "held" if k == 60 else "stamped")
+            # -- D: unstamped, timed on the sim clock -----------------------------------
+            for k in range(90, 110):
+                step(None, None)
+                probe.send(poses[k], 0)
+            last_d_sim = sim
+            stamped = set(sent["stamped"])
+
+            def predicted() -> set[int]:
+                return {_ns(m.header.stamp) - STEP_NS for m in probe.get(COMMAND)}
+
+            probe.wait_for("every stamped prediction", lambda: stamped <= predicted())
+            probe.wait_for("the unstamped predictions", lambda: len(predicted() - stamped) >= 15)
+
+            def settled() -> dict[str, str] | None:
+                step(None, None)  # diagnostics run on the sim clock: keep it going
+                for array in reversed(probe.get("/diagnostics")):
+                    values = _diagnostics(array)
+                    if int(values["outputs"]) == len(probe.get(COMMAND)):
+                        return values
+                return None
+
+            diagnostics = probe.wait_for("diagnostics counting every output", settled)
+            assert node.popen.poll() is None, "the predictor died"
+            assert node.stop(signal.SIGINT, timeout=15) == 0, node.output
+        output = node.output
+    finally:
+        probe.close()
+
+    commands = [_ns(m.header.stamp) for m in probe.get(COMMAND)]
+    inputs = {stamp - STEP_NS for stamp in commands}
+    # Every valid stamped message was predicted, but the one that started the jump.
+    assert set(sent["stamped"]) <= inputs
+    assert not set(sent["held"]) & inputs
+    # The unstamped ones: timed on arrival, which is the sim clock (ROS time of the node).
+    unstamped = sorted(i for i in inputs if i not in set(sent["stamped"]))
+    assert len(unstamped) >= 10, (unstamped, diagnostics)
+    assert all(last_d_sim - 25 * STEP_NS <= t <= last_d_sim for t in unstamped), unstamped
+    print(f"diagnostics: {diagnostics}")
+
+    # Diagnostics: the drops and restarts, by kind; the garbage never reached the node.
+    assert int(diagnostics["dropped_outlier_stamp"]) == 1
+    assert int(diagnostics["dropped_zero_stamp"]) >= 2  # A's lone one, D's first
+    assert int(diagnostics["stamp_jumps"]) == 2  # back 100 s, then to the sim clock
+    assert int(diagnostics["filter_resets"]) == 2
+    assert int(diagnostics["inputs"]) == int(diagnostics["outputs"]) + int(diagnostics["dropped"])
+    assert int(diagnostics["inputs"]) == len(sent["stamped"]) + len(sent["held"]) + 1 + 20
+    # Each kind logged once.
+    for text in ("dropped a message (zero_stamp)", "dropped a message (outlier_stamp)"):
+        assert sum(text in line for line in output.splitlines()) == 1, (text, output)
+    jumps = [line for line in output.splitlines() if "stamps jumped" in line]
+    # From B's last stamp to C's second: 100 s back, 20 ms on.
+    assert len(jumps) == 1 and "jumped -99.980 s" in jumps[0], output
+    assert "Traceback" not in output
