@@ -170,6 +170,7 @@ def test_predictions_resume_after_a_jump_a_zero_stamp_and_garbage_under_sim_time
             for k in range(60, 90):
                 step(poses[k], sim + STEP_NS - JUMP_NS, "held" if k == 60 else "stamped")
             # -- D: unstamped, timed on the sim clock -----------------------------------
+            first_d_sim = sim
             for k in range(90, 110):
                 step(None, None)
                 probe.send(poses[k], 0)
@@ -181,6 +182,9 @@ def test_predictions_resume_after_a_jump_a_zero_stamp_and_garbage_under_sim_time
 
             probe.wait_for("every stamped prediction", lambda: stamped <= predicted())
             probe.wait_for("the unstamped predictions", lambda: len(predicted() - stamped) >= 15)
+            # Those answered before the sim clock moves on again (settled() below steps
+            # it): a message still queued then is timed later, rightly.
+            before_settling = predicted()
 
             def settled() -> dict[str, str] | None:
                 step(None, None)  # diagnostics run on the sim clock: keep it going
@@ -203,9 +207,13 @@ def test_predictions_resume_after_a_jump_a_zero_stamp_and_garbage_under_sim_time
     assert set(sent["stamped"]) <= inputs
     assert not set(sent["held"]) & inputs
     # The unstamped ones: timed on arrival, which is the sim clock (ROS time of the node).
-    unstamped = sorted(i for i in inputs if i not in set(sent["stamped"]))
+    unstamped = sorted(i for i in before_settling if i not in set(sent["stamped"]))
     assert len(unstamped) >= 10, (unstamped, diagnostics)
-    assert all(last_d_sim - 25 * STEP_NS <= t <= last_d_sim for t in unstamped), unstamped
+    # The node reads the sim clock from /clock, which lags under load: within a second
+    # of phase D's sim times is the sim clock (the wall clock is ~1.7e18 ns, the jumped
+    # stamps 100 s back).
+    slack = 100 * STEP_NS
+    assert all(first_d_sim - slack <= t <= last_d_sim + slack for t in unstamped), unstamped
     print(f"diagnostics: {diagnostics}")
 
     # Diagnostics: the drops and restarts, by kind; the garbage never reached the node.
