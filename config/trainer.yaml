@@ -24,7 +24,7 @@ trainer:
     balanced: true
     dynamics_order: 1
     # Least observation noise (std, rad) assumed on any joint; 0.0: none (the paper's).
-    joint_noise_floor: 0.01
+    joint_noise_floor: 0.0
     # Algorithm 3's I (outer iterations) and L (optimiser steps per iteration).
     n_outer: 50
     n_inner: 10

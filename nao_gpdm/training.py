@@ -50,10 +50,10 @@ class TrainingConfigError(ParameterError):
 # -- configuration -----------------------------------------------------------------------------
 
 
-#: The product's floors (see :class:`TrainingConfig`): the reductions' z-score divides
-#: each joint by at least this (rad), and the model assumes at least this noise (rad).
-PRODUCT_REDUCTION_PARAMS: dict[str, Any] = {"standardize": 0.01}
-PRODUCT_JOINT_NOISE_FLOOR = 0.01
+#: The product's defaults for the floors (see :class:`TrainingConfig`): the reductions'
+#: parameters (``standardize`` may set a scale floor, rad) and the joint noise floor.
+PRODUCT_REDUCTION_PARAMS: dict[str, Any] = {}
+PRODUCT_JOINT_NOISE_FLOOR: float | None = None
 
 
 @dataclass(frozen=True)
@@ -70,14 +70,16 @@ class TrainingConfig:
     reduction's defaults (RBF-HT set A for ``rbf_ht_a``).
 
     The defaults are the paper's model (B-GPDM, RBF-HT set A kernel PCA, 3-D, I=50,
-    L=10) with the two floors that measured best on every recording the project has
-    (``benchmarks/predict_quality.py --config floors`` against ``paper``, on the
-    shipped and sim-recorded bags, the Webots motions and CMU's walks): a 0.01 rad
-    floor on the reductions' per-joint scale (``standardize=0.01``) and on each
-    joint's noise (``joint_noise_floor=0.01``), about 6.5 encoder counts, so joints
-    that hold still within a few counts do not take the latent space
-    (:data:`PRODUCT_REDUCTION_PARAMS`, :data:`PRODUCT_JOINT_NOISE_FLOOR`;
-    :meth:`paper` gives the paper's configuration without them).
+    L=10). Two floors measured better held-out skill on most recordings the project
+    has (``benchmarks/predict_quality.py --config floors``): 0.01 rad on the
+    reductions' per-joint scale (``reduction_params={"standardize": 0.01}``) and on
+    each joint's noise (``joint_noise_floor=0.01``), so joints that hold still within
+    a few encoder counts do not take the latent space. They are not the default yet:
+    with them the fit drives the reconstruction noise beta3 to its floor, where the
+    online filter's fast solver loses its digits and falls back to scipy on a quarter
+    of the frames (p99 20 ms a message against 1.1 ms), too slow for 100 Hz.
+    :data:`PRODUCT_REDUCTION_PARAMS` and :data:`PRODUCT_JOINT_NOISE_FLOOR` are the
+    defaults the command line and the trainer node merge their options into.
 
     Raises:
         TrainingConfigError: a field with a bad value (``field`` names it).
@@ -207,8 +209,8 @@ def with_product_floors(
     reduction_params: Mapping[str, Any], joint_noise_floor: float | None
 ) -> dict[str, Any]:
     """The ``reduction_params`` and ``joint_noise_floor`` fields of a configuration whose
-    options were given on a command line or as node parameters: the product's scale
-    floor unless ``standardize`` is given, and a joint noise floor of 0 meaning none."""
+    options were given on a command line or as node parameters: merged into the
+    product's defaults, and a joint noise floor of 0 meaning none."""
     return {
         "reduction_params": {**PRODUCT_REDUCTION_PARAMS, **reduction_params},
         "joint_noise_floor": joint_noise_floor or None,

@@ -25,10 +25,9 @@ same without ROS). A job, not a server: it loads, fits, writes the model file an
 - ``balanced`` (bool, default true): B-GPDM; false: GPDM.
 - ``dynamics_order`` (int, default 1): latent dynamics from the last latent point (1,
   the paper's) or the last two (2, second-order).
-- ``joint_noise_floor`` (double, default 0.01): the least observation noise (std, rad)
-  the model assumes on any joint (caps W); 0 for none (the paper's model). The
-  reductions' z-score also divides each joint by at least 0.01 rad unless
-  ``reduction_params`` sets ``standardize`` (``nao_gpdm.training.TrainingConfig``).
+- ``joint_noise_floor`` (double, default 0.0): the least observation noise (std, rad)
+  the model assumes on any joint (caps W); 0 for none (the paper's model; see
+  ``nao_gpdm.training.TrainingConfig`` for what 0.01 measured).
 - ``n_outer`` (int, default 50) and ``n_inner`` (int, default 10): Algorithm 3's I and L.
 - ``optimizer`` (string, default ``L-BFGS-B``; or ``CG``, ``BFGS``).
 - ``seed`` (int, default 0): seeds the reduction where it is random.
@@ -145,7 +144,7 @@ class TrainerNode(Node):
         declare("dynamics_order", 1, d(description="1: x_t = f(x_t-1); 2: f(x_t-1, x_t-2)"))
         declare(
             "joint_noise_floor",
-            PRODUCT_JOINT_NOISE_FLOOR,
+            PRODUCT_JOINT_NOISE_FLOOR or 0.0,
             d(description="least joint noise std (rad); 0: none"),
         )
         declare("n_outer", 50, d(description="outer iterations I"))

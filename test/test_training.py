@@ -105,15 +105,13 @@ def rmse(a, b) -> float:
 # -- configuration ---------------------------------------------------------------------------
 
 
-def test_defaults_are_the_papers_setup_with_the_product_floors():
+def test_defaults_are_the_papers_setup():
     config = TrainingConfig()
     assert config.joint_names == DEFAULT_JOINT_NAMES and len(config.joint_names) == 23
     assert (config.start_frame, config.n_frames) == (0, 500)
     assert config.reduction == "rbf_ht_a"
-    assert dict(config.reduction_params) == {"standardize": 0.01}
-    assert config.joint_noise_floor == 0.01
-    paper = TrainingConfig.paper()
-    assert (dict(paper.reduction_params), paper.joint_noise_floor) == ({}, None)
+    assert (dict(config.reduction_params), config.joint_noise_floor) == ({}, None)
+    assert TrainingConfig.paper() == config
     assert (config.n_components, config.balanced) == (3, True)
     assert (config.topic, config.rate_hz) == ("/joint_states", 100.0)
     model = TrainingConfig(n_outer=7, n_inner=4, balanced=False, seed=3).make_model()
@@ -325,14 +323,9 @@ def trained(bags, tmp_path_factory):
 
 def test_train_fits_the_configured_gpdm(trained):
     config, data, model, steps, _ = trained
-    reference = GPDM(
-        n_components=3,
-        reduction="rbf_ht_a",
-        reduction_params={"standardize": 0.01},
-        joint_noise_floor=0.01,
-        n_outer=2,
-        n_inner=3,
-    ).fit(data.sequences[0], data.joint_names)
+    reference = GPDM(n_components=3, reduction="rbf_ht_a", n_outer=2, n_inner=3).fit(
+        data.sequences[0], data.joint_names
+    )
     np.testing.assert_array_equal(model.objective_history_, reference.objective_history_)
     np.testing.assert_array_equal(model.latent_, reference.latent_)
     assert model.joint_names_ == data.joint_names
@@ -383,8 +376,7 @@ def test_model_file_loads_predicts_and_records_its_training(trained, bags):
     assert meta["train_frames"] == TRAIN_FRAMES
     (frames,) = meta["frames"]
     assert (frames["start"], frames["stop"], frames["available_frames"]) == (0, 100, 150)
-    assert meta["reduction"] == "rbf_ht_a"
-    assert meta["reduction_params"] == {"standardize": 0.01}
+    assert meta["reduction"] == "rbf_ht_a" and meta["reduction_params"] == {}
     assert meta["config"] == config.to_dict()
     assert meta["report"] == "walk_report"
     assert meta["metrics"]["training"]["frames"] == TRAIN_FRAMES
@@ -480,7 +472,7 @@ def test_cli_train_prints_progress_and_writes_model_and_report(bags, tmp_path, c
     model = load_model(out)
     assert model.reduction_.kernel_.sigma == 2.5
     assert model.metadata_["config"]["seed"] == 4
-    assert model.metadata_["reduction_params"] == {"standardize": 0.01, "sigma": 2.5}
+    assert model.metadata_["reduction_params"] == {"sigma": 2.5}
     assert (out.parent / "walk_report" / "metrics.json").is_file()
 
 
@@ -550,7 +542,7 @@ def test_a_second_order_configuration_trains_a_second_order_model(tiny_walk):
 
 
 def test_the_command_lines_floors_and_the_papers_model():
-    """`fit`'s options give the product's floors by default, none with --paper or 0."""
+    """`fit`'s floor options: none by default, with --paper or 0; set, as given."""
     from argparse import ArgumentParser
 
     from nao_gpdm.commands.fit import add_model_arguments, config_from_args
@@ -562,11 +554,13 @@ def test_the_command_lines_floors_and_the_papers_model():
         return config_from_args(parser.parse_args(list(argv)))
 
     default = config()
-    assert (dict(default.reduction_params), default.joint_noise_floor) == (
+    assert (dict(default.reduction_params), default.joint_noise_floor) == ({}, None)
+    floors = config("--kernel-param", "standardize=0.01", "--joint-noise-floor", "0.01")
+    assert (dict(floors.reduction_params), floors.joint_noise_floor) == (
         {"standardize": 0.01},
         0.01,
     )
-    paper = config("--paper")
+    paper = config("--paper", "--joint-noise-floor", "0.01")
     assert (dict(paper.reduction_params), paper.joint_noise_floor) == ({}, None)
     assert config("--joint-noise-floor", "0").joint_noise_floor is None
     own = config("--kernel-param", "standardize=true", "--joint-noise-floor", "0.002")

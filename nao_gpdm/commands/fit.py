@@ -83,14 +83,14 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
         default=PRODUCT_JOINT_NOISE_FLOOR,
         metavar="RAD",
         help="least observation noise (std, rad) assumed on any joint; caps W so a joint "
-        f"that jitters by encoder counts does not weigh like motion (default: "
-        f"{PRODUCT_JOINT_NOISE_FLOOR}; 0: none)",
+        "that jitters by encoder counts does not weigh like motion (default: none; "
+        "0.01 measured better skill but slows the online filter, see TrainingConfig)",
     )
     group.add_argument(
         "--paper",
         action="store_true",
-        help="the paper's model: no joint noise floor, and the reductions' plain z-score "
-        "(no scale floor) unless --kernel-param standardize=... says otherwise",
+        help="the paper's model: no joint noise floor and the reductions' plain z-score "
+        "(the defaults today), whatever --joint-noise-floor says",
     )
     group.add_argument(
         "--iterations", "-I", type=int, default=50, help="outer iterations I (default: 50)"
