@@ -1,13 +1,17 @@
 """An rclpy node inside the test process, on its own context and domain, spun in a thread.
 
 Tests that talk to node processes subclass :class:`InProcessNode`: create the
-publishers and subscriptions on ``self.node`` in ``__init__`` and then call
+publishers and subscriptions on ``self.node`` in ``__init__`` (:meth:`keep` for a
+topic whose messages the test reads back with :meth:`get`) and then call
 :meth:`start`; :meth:`close` always ends the thread and the context.
 """
 
 from __future__ import annotations
 
 import threading
+import time
+from collections.abc import Callable
+from typing import Any
 
 
 class InProcessNode:
@@ -19,6 +23,37 @@ class InProcessNode:
         self.node = rclpy.create_node(name, context=self.context)
         self._lock = threading.Lock()
         self._thread: threading.Thread | None = None
+        self.received: dict[str, list[Any]] = {}
+        self.subscriptions: list[Any] = []
+
+    def keep(self, msgtype: type, topic: str, qos: Any) -> None:
+        """Subscribe to ``topic`` and keep every message it brings (see :meth:`get`)."""
+        self.received[topic] = []
+
+        def record(message: Any) -> None:
+            with self._lock:
+                self.received[topic].append(message)
+
+        self.subscriptions.append(self.node.create_subscription(msgtype, topic, record, qos))
+
+    def get(self, topic: str) -> list[Any]:
+        """The messages kept from ``topic`` so far, oldest first."""
+        with self._lock:
+            return list(self.received[topic])
+
+    def wait_for(self, what: str, condition: Callable[[], Any], timeout: float = 20.0) -> Any:
+        """Poll ``condition`` until it returns something true, and return that.
+
+        Raises:
+            TimeoutError: not within ``timeout`` seconds.
+        """
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            value = condition()
+            if value:
+                return value
+            time.sleep(0.02)
+        raise TimeoutError(f"timed out waiting for {what}")
 
     def start(self) -> None:
         """Spin in a background thread (after the entities exist)."""

@@ -15,7 +15,6 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Callable
 from contextlib import ExitStack
 from pathlib import Path
 from typing import Any
@@ -69,8 +68,6 @@ class Probe(InProcessNode):
         super().__init__(domain_id, "predictor_probe")
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         self.states = self.node.create_publisher(JointState, "/joint_states", qos)
-        self.received: dict[str, list[Any]] = {}
-        self.subscriptions = []
         topics: list[tuple[str, type]] = [("/diagnostics", DiagnosticArray)]
         for prefix in prefixes:
             topics += [
@@ -83,30 +80,8 @@ class Probe(InProcessNode):
                 (f"{prefix}/markers", MarkerArray),
             ]
         for topic, msgtype in topics:
-            self.received[topic] = []
-            self.subscriptions.append(
-                self.node.create_subscription(msgtype, topic, self._recorder(topic), qos)
-            )
+            self.keep(msgtype, topic, qos)
         self.start()
-
-    def _recorder(self, topic: str) -> Callable[[Any], None]:
-        def record(message: Any) -> None:
-            with self._lock:
-                self.received[topic].append(message)
-
-        return record
-
-    def get(self, topic: str) -> list[Any]:
-        with self._lock:
-            return list(self.received[topic])
-
-    def wait_for(self, what: str, condition: Callable[[], bool], timeout: float = 20.0) -> None:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if condition():
-                return
-            time.sleep(0.02)
-        raise TimeoutError(f"timed out waiting for {what}")
 
     def send(self, names: list[str], positions: Any, stamp_ns: int) -> None:
         from sensor_msgs.msg import JointState

@@ -59,34 +59,13 @@ class SimProbe(InProcessNode):
         qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
         self.states = self.node.create_publisher(JointState, "/joint_states", qos)
         self.clock = self.node.create_publisher(Clock, "/clock", 10)
-        self.received: dict[str, list[Any]] = {COMMAND: [], "/diagnostics": []}
-        self.subscriptions = [
-            self.node.create_subscription(JointState, COMMAND, self._keep(COMMAND), qos),
-            self.node.create_subscription(
-                DiagnosticArray, "/diagnostics", self._keep("/diagnostics"), qos
-            ),
-        ]
+        self.keep(JointState, COMMAND, qos)
+        self.keep(DiagnosticArray, "/diagnostics", qos)
         self.start()
 
-    def _keep(self, topic: str) -> Callable[[Any], None]:
-        def keep(message: Any) -> None:
-            with self._lock:
-                self.received[topic].append(message)
-
-        return keep
-
-    def get(self, topic: str) -> list[Any]:
-        with self._lock:
-            return list(self.received[topic])
-
     def wait_for(self, what: str, condition: Callable[[], Any], timeout: float = 30.0) -> Any:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            value = condition()
-            if value:
-                return value
-            time.sleep(0.02)
-        raise TimeoutError(f"timed out waiting for {what}")
+        # this test's waits cross a sim-time node under load: 30 s each, as before
+        return super().wait_for(what, condition, timeout)
 
     def tick(self, sim_ns: int) -> None:
         from rosgraph_msgs.msg import Clock
