@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import logging
 import pickle
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -57,14 +59,21 @@ GAP_NS = 500_000_000  # far beyond the reader's max_gap_s (0.1 s)
 FAST = {"n_frames": 50, "n_outer": 1, "n_inner": 2}
 
 
-def write_joint_states(path: Path, names, rows: np.ndarray, stamps_ns, topic="/joint_states"):
-    """A JointState bag of raw rows (NaN allowed) at the given stamps."""
+@contextmanager
+def joint_state_writer(path: Path, topic: str = "/joint_states") -> Iterator[BagWriter]:
+    """A bag writer with one JointState topic added (unflushed: the tests write offline)."""
     with BagWriter(path, flush_interval_s=None) as writer:
         writer.add_topic(
             topic,
             "sensor_msgs/msg/JointState",
             definition=message_definition("sensor_msgs/msg/JointState", source="typestore"),
         )
+        yield writer
+
+
+def write_joint_states(path: Path, names, rows: np.ndarray, stamps_ns, topic="/joint_states"):
+    """A JointState bag of raw rows (NaN allowed) at the given stamps."""
+    with joint_state_writer(path, topic) as writer:
         for row, stamp in zip(rows, stamps_ns):
             writer.write(topic, joint_state_cdr(names, row, int(stamp)), int(stamp))
     return path
@@ -330,12 +339,7 @@ def interleaved_bag(path: Path, walk_long: Motion, every: int = 5) -> Path:
     kinds = (*BAD_KINDS, *BYTE_KINDS)
     rng = np.random.default_rng(6)
     names = list(walk_long.joint_names)
-    with BagWriter(path, flush_interval_s=None) as writer:
-        writer.add_topic(
-            "/joint_states",
-            "sensor_msgs/msg/JointState",
-            definition=message_definition("sensor_msgs/msg/JointState", source="typestore"),
-        )
+    with joint_state_writer(path) as writer:
         for k in range(N_GOOD):
             stamp = EPOCH_NS + k * STEP_NS
             pose = walk_long.positions[k]
@@ -431,12 +435,7 @@ def test_strict_counts_every_bad_kind_not_only_nan(tmp_path, walk_long):
     # Outlier stamps only (2 %): refused with strict as BadMessagesError, read without.
     names = list(walk_long.joint_names)
     bag = tmp_path / "outliers"
-    with BagWriter(bag, flush_interval_s=None) as writer:
-        writer.add_topic(
-            "/joint_states",
-            "sensor_msgs/msg/JointState",
-            definition=message_definition("sensor_msgs/msg/JointState", source="typestore"),
-        )
+    with joint_state_writer(bag) as writer:
         for k in range(200):
             stamp = EPOCH_NS + k * STEP_NS
             pose = walk_long.positions[k]
@@ -458,12 +457,7 @@ def test_a_jump_of_the_stamps_starts_a_new_segment_and_loses_nothing(tmp_path, w
     # A bag recorded from a player looping without restamp: 150 messages twice.
     names = list(walk_long.joint_names)
     bag = tmp_path / "looped"
-    with BagWriter(bag, flush_interval_s=None) as writer:
-        writer.add_topic(
-            "/joint_states",
-            "sensor_msgs/msg/JointState",
-            definition=message_definition("sensor_msgs/msg/JointState", source="typestore"),
-        )
+    with joint_state_writer(bag) as writer:
         for k in range(300):
             stamp = EPOCH_NS + (k % 150) * STEP_NS
             received = EPOCH_NS + 10**12 + k * STEP_NS
@@ -482,12 +476,7 @@ def test_an_unstamped_bag_is_timed_by_its_log_times(tmp_path, walk_long):
     names = list(walk_long.joint_names)
     log_times = EPOCH_NS + np.cumsum(np.full(120, STEP_NS))
     bag = tmp_path / "unstamped"
-    with BagWriter(bag, flush_interval_s=None) as writer:
-        writer.add_topic(
-            "/joint_states",
-            "sensor_msgs/msg/JointState",
-            definition=message_definition("sensor_msgs/msg/JointState", source="typestore"),
-        )
+    with joint_state_writer(bag) as writer:
         for k, log_time in enumerate(log_times):
             writer.write(
                 "/joint_states", joint_state_cdr(names, walk_long.positions[k], 0), int(log_time)
