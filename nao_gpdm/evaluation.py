@@ -55,8 +55,9 @@ def evaluate(
     restored = model.reconstruct()
     recon = metrics.reconstruction_errors(train, restored)
     start = latent[-model.posterior_.dynamics_order :]
-    rollout_latent = model.rollout(start, rollout_steps)
-    rollout = model.latent_to_pose(rollout_latent)
+    # one pass gives the rollout's latents and its restored poses (GPDM.rollout is this
+    # call without the poses)
+    rollout_latent, rollout = model.latent_filter(horizon=1).generate(start, rollout_steps)
     report: dict[str, Any] = {
         "latent": {
             "smoothness": _safe(metrics.smoothness, latent),
