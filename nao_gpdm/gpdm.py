@@ -147,6 +147,10 @@ class GPDMObjective:
         #: With an executor, each evaluation runs the dynamics term in it while the
         #: calling thread runs the reconstruction term (:meth:`GPDM.fit` with threads=2).
         self.executor: Executor | None = None
+        # Each term's matrices, reused by the next evaluation (LatentKernel.gram's out);
+        # one per term, so the two threads never share one.
+        self._reconstruction_terms: KernelTerms | None = None
+        self._dynamics_terms: KernelTerms | None = None
 
     # -- packing ----------------------------------------------------------------------
     def pack(self, latent: np.ndarray) -> np.ndarray:
@@ -219,7 +223,7 @@ class GPDMObjective:
     def _reconstruction_term(self, latent: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
         """The reconstruction GP's value, d/dtheta_Y and d/dX."""
         rec = self.reconstruction_kernel
-        terms = rec.gram(latent)
+        terms = self._reconstruction_terms = rec.gram(latent, out=self._reconstruction_terms)
         value, G, _ = self._gp_term(terms, self.poses * self.weights, 1.0)
         dtheta, dlatent = rec.backprop(terms, G, latent)
         return value, dtheta, dlatent
@@ -230,7 +234,7 @@ class GPDMObjective:
         """The dynamics GP's value, d/dtheta_X, d/d(lagged inputs) and K_X^-1 X_out."""
         dyn = self.dynamics_kernel
         latent_in = lagged_inputs(latent, self.in_index)
-        terms = dyn.gram(latent_in)
+        terms = self._dynamics_terms = dyn.gram(latent_in, out=self._dynamics_terms)
         value, G, alpha = self._gp_term(terms, latent[self.out_index], self.dynamics_weight)
         dtheta, dlatent_in = dyn.backprop(terms, G, latent_in)
         return value, dtheta, dlatent_in, alpha

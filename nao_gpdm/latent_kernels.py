@@ -172,8 +172,9 @@ def symm_lower(alpha: float, a: np.ndarray, b: np.ndarray) -> np.ndarray:
 class KernelTerms:
     """What :meth:`LatentKernel.gram` computed, kept for :meth:`LatentKernel.backprop`."""
 
-    K: np.ndarray  # full Gram matrix incl. noise, Fortran order (symmetric)
-    rbf: np.ndarray  # exp(-|x-x'|^2 / (2 l^2)), unscaled, Fortran order
+    # Fortran order, lower triangles (see LatentKernel.gram):
+    K: np.ndarray  # the Gram matrix incl. noise
+    rbf: np.ndarray  # exp(-|x-x'|^2 / (2 l^2)), unscaled
 
 
 class LatentKernel:
@@ -190,6 +191,8 @@ class LatentKernel:
     _variance = 0
     _lengthscale = 1
     _noise = -1
+    #: Columns per block of :meth:`gram` (64 x 500 float64 temporaries: 256 kB).
+    GRAM_BLOCK = 64
 
     def __init__(
         self, values: dict[str, float], fixed: tuple[str, ...] = (), noise_floor=NOISE_FLOOR
@@ -268,15 +271,48 @@ class LatentKernel:
         np.minimum(E, 0.0, out=E)
         return np.exp(E, out=E)
 
-    def gram(self, X: np.ndarray) -> KernelTerms:
-        """Gram matrix of the rows of ``X`` (noise on the diagonal)."""
-        # X X^T is symmetric, so its transpose is a free Fortran-ordered copy.
-        rbf = self._scaled_sqdist_exp(X, X).T
-        K = rbf * self.variance
-        if self.has_linear:
-            K += (X * self.linear) @ X.T
-        K.flat[:: K.shape[0] + 1] += self.noise
-        return KernelTerms(K=np.asfortranarray(K), rbf=rbf)
+    def gram(self, X: np.ndarray, out: KernelTerms | None = None) -> KernelTerms:
+        """Gram matrix of the rows of ``X`` (noise on the diagonal): its lower triangle.
+
+        Everything that reads it (LAPACK's lower factorisations, ``dsymm``, ``eigh``) reads
+        the lower triangle only, so only that is computed, about half the exponentials;
+        above the diagonal the arrays hold zeros, or the symmetric values within a block
+        of the diagonal. Built in blocks of :attr:`GRAM_BLOCK` columns, each computed
+        transposed (C order is the Fortran block) so that the temporaries stay in cache
+        and every write is contiguous; measured here on 500 points, 0.7x the time of the
+        full matrix for the reconstruction kernel and 0.35x for the dynamics kernel,
+        whose linear term a full product had added across memory layouts.
+
+        ``out``: the terms of an earlier call on as many points, whose arrays are reused
+        (what routines here leave above the diagonal stays finite and is never read). A
+        500-point objective evaluation allocated ~8 MB of fresh matrices, and the pages
+        the allocator handed back and took again cost it a quarter of its time (measured:
+        21 -> 15 ms of CPU per evaluation with the allocator told to keep them).
+        """
+        n = len(X)
+        inv_l2 = 1.0 / self.lengthscale**2
+        half = 0.5 * inv_l2 * np.einsum("ij,ij->i", X, X)
+        scaled = X * inv_l2
+        linear = X * self.linear if self.has_linear else None
+        if out is not None and out.K.shape == (n, n):
+            K, rbf = out.K, out.rbf
+        else:
+            K, rbf = np.zeros((n, n), order="F"), np.zeros((n, n), order="F")
+        for start in range(0, n, self.GRAM_BLOCK):
+            stop = min(start + self.GRAM_BLOCK, n)
+            # columns start:stop from the diagonal down, as their transpose
+            E = scaled[start:stop] @ X[start:].T
+            E -= half[start:stop, None]
+            E -= half[None, start:]
+            np.minimum(E, 0.0, out=E)  # round-off that would make a distance negative
+            np.exp(E, out=E)
+            rbf[start:, start:stop] = E.T
+            E *= self.variance
+            if linear is not None:
+                E += linear[start:stop] @ X[start:].T
+            K[start:, start:stop] = E.T
+        K.flat[:: n + 1] += self.noise
+        return KernelTerms(K=K, rbf=rbf)
 
     def cross(self, A: np.ndarray, B: np.ndarray) -> np.ndarray:
         """Noise-free cross-covariance ``k(A_i, B_j)``."""

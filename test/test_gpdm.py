@@ -79,7 +79,40 @@ def _direct_objective(obj: GPDMObjective, latent: np.ndarray) -> float:
     return float(value)
 
 
-CASES = [([40], 1.0), ([40], 2.0), ([15, 25], 1.0), ([12, 10, 18], 2.0)]
+# The last case has more frames than LatentKernel.GRAM_BLOCK: its Gram matrices are
+# built in several blocks, and every call after the first reuses the matrices.
+CASES = [([40], 1.0), ([40], 2.0), ([15, 25], 1.0), ([12, 10, 18], 2.0), ([70, 90], 2.0)]
+
+
+@pytest.mark.parametrize(
+    "kernel",
+    [ReconstructionKernel(beta2=1.3, beta3=0.2), DynamicsKernel(alpha2=1.5, alpha3=0.3)],
+    ids=["reconstruction", "dynamics"],
+)
+def test_gram_is_the_lower_triangle_of_the_kernel_formula(kernel):
+    rng = np.random.default_rng(4)
+    X = rng.normal(size=(2 * kernel.GRAM_BLOCK + 7, 3))
+    values = kernel.as_dict()
+    sq = np.sum((X[:, None] - X[None]) ** 2, axis=-1)
+    rbf = np.exp(-sq / (2 * kernel.lengthscale**2))
+    full = kernel.variance * rbf + kernel.noise * np.eye(len(X))
+    if "alpha3" in values:
+        full += values["alpha3"] * X @ X.T
+    lower = np.tril_indices(len(X))
+    terms = kernel.gram(X)
+    np.testing.assert_allclose(terms.K[lower], full[lower], rtol=1e-13, atol=1e-14)
+    np.testing.assert_allclose(terms.rbf[lower], rbf[lower], rtol=1e-13, atol=1e-14)
+    # above the diagonal: nothing computed (0), or the symmetric value beside the diagonal
+    upper = np.triu_indices(len(X), 1)
+    for got, want in ((terms.K, full), (terms.rbf, rbf)):
+        assert np.all((got[upper] == 0) | np.isclose(got[upper], want[upper], rtol=1e-13))
+        assert np.count_nonzero(got[upper]) < 0.5 * len(upper[0])
+    # reused arrays (as the objective passes them) hold the new points' matrix, to the bit
+    Z = rng.normal(size=X.shape)
+    reused = kernel.gram(Z, out=terms)
+    assert reused.K is terms.K
+    np.testing.assert_array_equal(reused.K, kernel.gram(Z).K)
+    np.testing.assert_array_equal(reused.rbf, kernel.gram(Z).rbf)
 
 
 @pytest.mark.parametrize(("lengths", "weight"), CASES)

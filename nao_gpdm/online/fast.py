@@ -165,8 +165,8 @@ class FastPosterior:
         # See _projections: |k|^2 <= N variance^2, s >= beta3.
         self.stiff = 1e-16 * N * rec.variance**2 / rec.noise**2 > 1e-10
         self._no_rest = np.zeros(N)
-        # [[wr, 0], [0, K^-1 k coefficients]]: see derivatives
-        self._C = np.zeros((2, M + r))
+        # the U-part's coefficients of K^-1 k: see derivatives
+        self._C1 = np.empty(r)
         self._Y = np.empty((2, N))
         self._W = np.empty((3, N))
         self._G = np.empty(M + r)
@@ -425,18 +425,14 @@ class FastPosterior:
         #        = k / beta3 - U (z / beta3 - z / e) where beta3 is not small.
         gamma = n / s - q / (s * s)
         inv_noise = 1.0 / self.rec_noise
-        if F is self.F:
-            # wr^T F[:M] and the U-part of K^-1 k as one product (F is read once)
-            C = self._C
-            C[0, :M] = wr
-            if rest is None:
-                np.subtract(G[M:] * inv_noise, ez, out=C[1, M:])
-            else:
-                C[1, M:] = ez
-            h, kinv_k = np.dot(C, F, out=self._Y)
-        else:  # an exact evaluation: every direction, rest = 0
-            h = np.dot(wr, F[:M])
-            kinv_k = np.dot(ez, F[M:])
+        # wr^T F[:M] and the U-part of K^-1 k as two vector-matrix products: one product
+        # of F with a half-zero 2-row matrix took 3.5x as long (numpy's small gemm).
+        h = np.dot(wr, F[:M], out=self._Y[0])
+        if rest is None:  # only with the kept directions (an exact evaluation has rest 0)
+            coeffs = np.subtract(G[M:] * inv_noise, ez, out=self._C1)
+        else:
+            coeffs = ez
+        kinv_k = np.dot(coeffs, F[M:], out=self._Y[1])
         if rest is None:
             np.subtract(k * inv_noise, kinv_k, out=kinv_k)
         else:
@@ -471,7 +467,9 @@ class FastPosterior:
         rh = self.hess_rank
         S = self._S
         np.multiply(self._X_T, k, out=self._kX)
-        np.dot(self._kX, self.F[: M + rh].T, out=S[:d])
+        F_hess = self.F[: M + rh]
+        for a in range(d):  # d vector products: 0.65x the time of one (d x N) (N x M+rh)
+            np.dot(F_hess, self._kX[a], out=S[a])
         S[d] = G[: M + rh]
         c = self._c
         np.multiply(target.w2o, 1.0 / s, out=c[:M])
