@@ -16,10 +16,9 @@ The held-out frames are ``--test-sequences`` more sequences (seeds 1000, 1001, .
 ``--test-frames`` frames each), the same for every N; ``onestep_rmse`` and
 ``tenstep_rmse`` are :func:`nao_gpdm.baselines.evaluate_kstep` (pooled over them) of
 :meth:`GPDM.predict_ahead <nao_gpdm.gpdm.GPDM.predict_ahead>` with the filter's scipy
-reference solver for *both* approximations (a sparse posterior has no Newton
-solver), so that the sparse-to-exact comparison is one of the fits, not of the
-solvers; the exact model's Newton solver (the predictor's path) is
-``onestep_rmse_newton`` / ``tenstep_rmse_newton``. Why both: the first run scored
+reference solver for *both* approximations, so that the sparse-to-exact comparison is
+one of the fits, not of the solvers; the Newton solver (the predictor's path, for
+both) is ``onestep_rmse_newton`` / ``tenstep_rmse_newton``. Why both: the first run scored
 one held-out sequence, exact by Newton and sparse by the reference, and at N = 500
 its whole "+47.5 %" gap was the solvers' (the exact fit scored by the reference came
 within 5 % of the sparse one), all of it in 30 frames around one balance jerk where
@@ -149,7 +148,7 @@ def fit_once(
         "wall_s": round(wall, 3),
         "peak_mb": round(peak, 1),
     }
-    solvers = {"": "scipy"} if approximation == "sparse" else {"": "scipy", "_newton": "newton"}
+    solvers = {"": "scipy", "_newton": "newton"}
     for suffix, solver in solvers.items():
         for name, k in (("onestep_rmse", 1), ("tenstep_rmse", 10)):
             run[name + suffix] = evaluate_kstep(

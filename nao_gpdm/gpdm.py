@@ -376,8 +376,8 @@ class GPDM(ParamsMixin):
         iteration they are tied to their frames.
         W, the schedules, the convergence stop, ``threads`` and the progress are the
         same; predictions use the DTC equations (:class:`~nao_gpdm.posterior.SparseGP`),
-        and the online filter solves them with the scipy reference (its Newton solver
-        needs the exact factors). With ``inducing_points`` >= the frames the fit is the
+        which the online filter's Newton solver takes over the M inducing inputs
+        (:class:`~nao_gpdm.online.FastPosterior`). With ``inducing_points`` >= the frames the fit is the
         exact one, up to the jitter (:data:`~nao_gpdm.posterior.INDUCING_JITTER`).
     inducing_points : M, the inducing inputs of each GP (``approximation="sparse"``;
         at most the frames, resp. the dynamics pairs).
@@ -918,10 +918,6 @@ class GPDM(ParamsMixin):
 
         self._check_fitted()
         options.setdefault("correction", self.correction_)
-        if self.posterior_.approximation == "sparse":
-            # The Newton solver's arrays need the exact N x N factors: the filter solves a
-            # sparse posterior with the scipy reference.
-            return LatentFilter(self.posterior_, horizon=horizon, **options)
         if self._fast is None:
             from nao_gpdm.online import FastPosterior
 

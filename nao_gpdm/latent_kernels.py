@@ -309,7 +309,8 @@ class LatentKernel:
             rbf[start:, start:stop] = E.T
             E *= self.variance
             if linear is not None:
-                E += linear[start:stop] @ X[start:].T
+                # (x_i alpha3) . x_j for row i, column j, as the full product rounds it
+                E += (linear[start:] @ X[start:stop].T).T
             K[start:, start:stop] = E.T
         K.flat[:: n + 1] += self.noise
         return KernelTerms(K=K, rbf=rbf)

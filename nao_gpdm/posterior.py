@@ -240,6 +240,17 @@ class SparseGP:
         w = solve_triangular(self.bound_cholesky, v, lower=True, check_finite=False)
         return prior_variance - np.einsum("ij,ij->j", v, v) + np.einsum("ij,ij->j", w, w)
 
+    def explained_matrix(self) -> np.ndarray:
+        """A = K_ZZ^-1 - Sigma^-1 (M x M, symmetric positive semi-definite): ``var = k(x, x)
+        - k_Z(x)^T A k_Z(x)``, as the online filter's eigen-directions take it
+        (:class:`nao_gpdm.online.FastPosterior`), ``|Lu^-1|^2 - |LB^-1 Lu^-1|^2`` in
+        products of the inverse factors."""
+        eye = np.eye(len(self.inducing))
+        inv_lu = solve_triangular(self.inducing_cholesky, eye, lower=True, check_finite=False)
+        inner = solve_triangular(self.bound_cholesky, inv_lu, lower=True, check_finite=False)
+        A = inv_lu.T @ inv_lu - inner.T @ inner
+        return 0.5 * (A + A.T)
+
     def explained(self, k: np.ndarray) -> tuple[float, np.ndarray]:
         """For one kernel vector ``k = k_Z(x)``: ``k^T A k`` and ``A k``, A = K_ZZ^-1 -
         Sigma^-1 (what the variance subtracts from k(x, x), and half its gradient in k)."""

@@ -251,7 +251,9 @@ def test_the_shipped_sim_bags_are_what_they_claim(name: str) -> None:
     commands = read_stamped(bag, record_sim.COMMANDS_TOPIC, JOINT_STATE)
     assert len(commands) == plan.commands.n_frames
     recorded = np.array([m.message.position for m in commands])
-    np.testing.assert_array_equal(recorded, plan.commands.positions)
+    # To an ulp, not the bit: numpy's SIMD sin/cos differ by one between CPUs (AVX-512
+    # or not); a change to the synthesiser moves the commands by far more.
+    np.testing.assert_allclose(recorded, plan.commands.positions, rtol=0, atol=1e-12)
     assert {tuple(m.message.name) for m in commands} == {plan.commands.joint_names}
     # The states: one gap-free segment at 100 Hz covering the commands, on the grid.
     motion = load_motion(bag, rate_hz=record_sim.SIM_RATE_HZ)

@@ -3,7 +3,6 @@ options, and the predictor over a sparse posterior."""
 
 from __future__ import annotations
 
-import inspect
 import json
 import tracemalloc
 from argparse import ArgumentParser
@@ -17,7 +16,7 @@ from nao_gpdm.gpdm import GPDM, GPDMObjective
 from nao_gpdm.joints import DEFAULT_JOINT_NAMES
 from nao_gpdm.latent_kernels import DynamicsKernel, ReconstructionKernel
 from nao_gpdm.model_io import load_model, read_header, save_model
-from nao_gpdm.posterior import GPDMPosterior, dynamics_pairs
+from nao_gpdm.posterior import GPDMPosterior, InferenceTarget, dynamics_pairs
 from nao_gpdm.sparse import (
     SparseGPDMObjective,
     inducing_for,
@@ -488,41 +487,106 @@ def test_the_command_line_sets_the_approximation():
 
 # -- the predictor over a sparse posterior ------------------------------------------------------
 
-import nao_gpdm.online.filter as _filter  # noqa: E402
 
-_FILTER_PATCHED = "sparse" in inspect.getsource(_filter.LatentFilter.__init__)
+def _dtc(kernel, inducing, inputs, targets, jitter):
+    """The DTC predictive equations (Titsias 2009, eq. 6) with explicit inverses: mean
+    and variance functions of a point, written from the formulas (no code under test)."""
+    Kuu = kernel.cross(inducing, inducing)
+    Kuu += jitter * max(float(np.mean(Kuu.diagonal())), kernel.noise_floor) * np.eye(len(Kuu))
+    Kuf = kernel.cross(inducing, inputs)
+    sigma = Kuu + Kuf @ Kuf.T / kernel.noise
+    weights = np.linalg.solve(sigma, Kuf @ targets) / kernel.noise
+    explained = np.linalg.inv(Kuu) - np.linalg.inv(sigma)
+
+    def predict(x):
+        k = kernel.cross(inducing, x[None])[:, 0]
+        return k @ weights, float(kernel.diag(x[None])[0] - k @ explained @ k)
+
+    return predict
 
 
-@pytest.mark.skipif(
-    not _FILTER_PATCHED,
-    reason="needs the nao_gpdm/online/filter.py patch: LatentFilter solves a sparse "
-    "posterior with the scipy reference (no FastPosterior)",
-)
-def test_the_latent_filter_predicts_from_a_sparse_posterior(walk, sparse_model):
+def test_the_fast_posterior_of_a_sparse_model_is_the_dtc_posterior(walk, sparse_model):
+    """Every quantity the Newton filter computes for a sparse posterior: the restored pose
+    and its variance, the inference objective with its gradient and Hessian, the next
+    latent and its variance, against the explicit DTC formulas and finite differences."""
+    _, test = walk
+    posterior = sparse_model.posterior_
+    fast = sparse_model.latent_filter().fast_
+    assert fast.basis.shape == (40, 3) and fast.n_in == len(posterior.dynamics_inducing)
+    rec, dyn = posterior.reconstruction_kernel, posterior.dynamics_kernel
+    jitter = posterior.inducing_jitter
+    pose_of = _dtc(rec, fast.basis, posterior.latent, posterior.centred_poses, jitter)
+    next_of = _dtc(
+        dyn,
+        posterior.dynamics_sparse.inducing,
+        posterior.dynamics_inputs,
+        posterior.dynamics_outputs,
+        jitter,
+    )
+    rng = np.random.default_rng(5)
+    target = InferenceTarget(test[7], np.ones(test.shape[1], bool), fast.mean, fast.w2)
+    prior = (posterior.latent[30] + 0.02, 0.01)
+    for x in posterior.latent[rng.integers(0, len(posterior.latent), 5)] + 0.05:
+        mean, s = pose_of(x)
+        k = fast.rec_kernel_rows(x[None])
+        np.testing.assert_allclose(fast.poses_of(k)[0], posterior.mean + mean, atol=1e-9)
+        assert fast.latent_variance(k[0]) == pytest.approx(s, rel=1e-7)
+
+        def f(point):
+            return fast.objective(point, target, prior, order=0)[0]
+
+        resid = target.centred - mean
+        direct = 0.5 * np.sum(fast.w2 * resid**2) / s + 0.5 * len(resid) * np.log(s)
+        direct += 0.5 * np.sum((x - prior[0]) ** 2) / prior[1]
+        value, grad, hess = fast.objective(x, target, prior, order=2)
+        assert value == pytest.approx(direct, rel=1e-9)
+        eps = 1e-5 * fast.rec_lengthscale
+        steps = np.eye(3) * eps
+        numeric = [(f(x + e) - f(x - e)) / (2 * eps) for e in steps]
+        np.testing.assert_allclose(grad, numeric, rtol=1e-5, atol=1e-6 * np.abs(numeric).max())
+        grad_at = [np.array(fast.objective(x + e, target, prior, order=1)[1]) for e in steps]
+        numeric_h = (np.array(grad_at) - np.array(grad)[None]) / eps
+        # the Hessian only steers Newton: its leading directions (hess_rank of them)
+        scale = np.abs(numeric_h).max()
+        np.testing.assert_allclose(hess, numeric_h, rtol=0.05, atol=0.05 * scale)
+        state = posterior.dynamics_state(np.vstack([x - 0.01, x]))
+        next_mean, next_var = next_of(state)
+        got_mean, got_var = fast.dynamics(state)
+        # The dynamics GP's Sigma is ill-conditioned (its noise is ~1e-5): the explicit
+        # inverses keep ~4 digits of the mean; the variance, k(x, x) - k^T A k ~1e-5 of
+        # k(x, x), is held to 1e-8 of k(x, x). The posterior's own triangular solves
+        # (SparseGP.predict) agree with the filter to round-off.
+        prior_var = float(dyn.diag(state[None])[0])
+        np.testing.assert_allclose(got_mean, next_mean, atol=1e-4 * np.abs(next_mean).max())
+        assert got_var == pytest.approx(max(next_var, posterior.noise_floor), abs=1e-8 * prior_var)
+        ref_mean, ref_var = posterior.predict_next_latent(state[None])
+        np.testing.assert_allclose(got_mean, ref_mean[0], rtol=1e-9, atol=1e-12)
+        assert got_var == pytest.approx(float(ref_var[0]), abs=1e-10 * prior_var)
+
+
+def test_the_latent_filter_solves_a_sparse_posterior_by_newton(walk, sparse_model):
     _, test = walk
     poses = test[:40]
+    latent_filter = sparse_model.latent_filter(horizon=10)
+    assert latent_filter.solver == "newton" and latent_filter.fast_ is not None
     newton = sparse_model.predict_horizons(poses, [1, 10])
     scipy = sparse_model.predict_horizons(poses, [1, 10], solver="scipy")
     for k in (1, 10):
-        np.testing.assert_array_equal(newton[k], scipy[k])
         assert np.all(np.isfinite(newton[k]))
-    np.testing.assert_allclose(newton[1], _onestep_reference(sparse_model, poses), atol=1e-9)
-    latent_filter = sparse_model.latent_filter(horizon=10)
-    assert latent_filter.fast_ is None and latent_filter.solver == "scipy"
-    step = latent_filter.step(poses[0])
-    assert step.horizon.shape == (10, poses.shape[1])
+        np.testing.assert_allclose(newton[k], scipy[k], atol=1e-5)
+    np.testing.assert_allclose(newton[1], _onestep_reference(sparse_model, poses), atol=1e-5)
+    steps = [latent_filter.step(pose) for pose in poses]
+    assert latent_filter.fallbacks_ == 0 and steps[-1].horizon.shape == (10, poses.shape[1])
     path = sparse_model.rollout(sparse_model.latent_[0], 20)
     assert path.shape == (21, 3) and np.all(np.isfinite(path))
     mean, _ = sparse_model.predict_next_latent(path[0])
     np.testing.assert_allclose(path[1], mean, atol=1e-12)
+    generated, restored = latent_filter.generate(path[0], 20)
+    reference, _ = sparse_model.posterior_.latent_to_pose(generated)
+    np.testing.assert_allclose(restored, reference, atol=1e-9)
     assert sparse_model.transform(poses[:5]).shape == (5, 3)
 
 
-@pytest.mark.skipif(
-    not _FILTER_PATCHED,
-    reason="needs the nao_gpdm/online/filter.py patch: the sparse runs predict through "
-    "LatentFilter",
-)
 def test_the_scale_benchmark_prints_its_keys(monkeypatch):
     """``benchmarks/scale.py --quick``: the JSON's shape, not its numbers."""
     import importlib

@@ -33,6 +33,12 @@ synthetic walk (``benchmarks/predict.py``):
   basin, and without a prior it picks the starts.
 * Horizon poses need the mean only; only the next pose gets a variance.
 
+A sparse posterior (:class:`~nao_gpdm.posterior.SparseGP` for both GPs) is solved the
+same way over its M inducing inputs (:attr:`FastPosterior.basis`): its variance
+subtracts ``k_Z^T A k_Z`` with ``A = K_ZZ^-1 - Sigma^-1``, taken by all M of A's
+eigen-directions (K^-1 written as ``identity I - U diag(D) U^T`` covers both: identity
+1/beta3 exact, 0 sparse), and sigma_X^2 by its two triangular factors.
+
 ``benchmarks/predict.py`` measures the core against the scipy reference. What is
 left is mostly numpy's per-call overhead and ~13,000 exponentials per message (the
 poses and the rollout need every kernel value).
@@ -91,8 +97,13 @@ class FastPosterior:
         self.posterior = posterior
         rec, dyn = posterior.reconstruction_kernel, posterior.dynamics_kernel
         X = np.ascontiguousarray(posterior.latent, dtype=float)
-        self.X = X
-        N, d = X.shape
+        self.X = X  # the training latents (starts, training_values)
+        sparse = posterior.reconstruction_sparse
+        # The points kernel vectors are taken over: the training latents, or a sparse
+        # posterior's inducing inputs (its predictions are sums over those alone).
+        basis = X if sparse is None else np.ascontiguousarray(sparse.inducing, dtype=float)
+        self.basis = basis
+        N, d = basis.shape
         self.dim = d
         self.n_joints = M = posterior.n_joints
         self.mean = np.ascontiguousarray(posterior.mean, dtype=float)
@@ -131,7 +142,7 @@ class FastPosterior:
         self.k_self = rec.variance + rec.noise
         # k_i = exp([x_i / l^2, -|x_i|^2 / (2 l^2), 1] . [x, 1, ln beta1 - |x|^2 / (2 l^2)]):
         # the kernel vector is one matrix-vector product and one exp.
-        self._rec_aug = self._augmented(X, inv_l2)
+        self._rec_aug = self._augmented(basis, inv_l2)
         self._rec_aug_T = np.ascontiguousarray(self._rec_aug.T)
         self._rec_log_var = math.log(rec.variance)
         # Per point [1, x, x_a x_b (a <= b)]: weighted sums over the training points of
@@ -139,20 +150,44 @@ class FastPosterior:
         pairs = [(a, b) for a in range(d) for b in range(a, d)]
         self._pairs = pairs
         self._moments = np.ascontiguousarray(
-            np.column_stack([np.ones(N), X, *[X[:, a] * X[:, b] for a, b in pairs]])
+            np.column_stack([np.ones(N), basis, *[basis[:, a] * basis[:, b] for a, b in pairs]])
         )
-        alpha = np.asarray(posterior.reconstruction_alpha, dtype=float)  # K_Y^-1 Y, (N, M)
-        e, U = np.linalg.eigh(np.asarray(rec.gram(X).K))
-        order = np.argsort(-e)
-        e, U = e[order], U[:, order]
-        D = 1.0 / rec.noise - 1.0 / e  # >= 0 up to round-off, since e >= beta3
-        self.eig_rank = r = int(np.sum(D > eig_rtol / rec.noise))
-        self.hess_rank = rh = min(r, int(np.sum(D > hess_rtol / rec.noise)))
+        # K^-1 as identity I - U diag(D) U^T (U orthonormal): the exact GP's K_Y^-1 =
+        # I / beta3 - U diag(1/beta3 - 1/e) U^T from K_Y = U diag(e) U^T; a sparse GP's
+        # A = K_ZZ^-1 - Sigma^-1 (what its variance subtracts, SparseGP) = U diag(a) U^T,
+        # identity 0 and D = -a. Directions are ordered by |D|, largest first.
+        if sparse is None:
+            alpha = np.asarray(posterior.reconstruction_alpha, dtype=float)  # K_Y^-1 Y
+            e, U = np.linalg.eigh(np.asarray(rec.gram(X).K))
+            identity = 1.0 / rec.noise
+            e_inv = 1.0 / e  # the eigenvalues of K^-1
+            D = identity - e_inv  # >= 0 up to round-off, since e >= beta3
+            scale = identity
+        else:
+            alpha = np.asarray(sparse.alpha, dtype=float)  # (M_Z, M): mean = k_Z^T alpha
+            a, U = np.linalg.eigh(sparse.explained_matrix())
+            identity = 0.0
+            e_inv, D = a, -a
+            scale = float(np.max(np.abs(a)))
+        order = np.argsort(-np.abs(D))
+        D, U, e_inv = D[order], U[:, order], e_inv[order]
+        self.identity = identity
+        if sparse is None:
+            self.eig_rank = r = int(np.sum(D > eig_rtol * scale))
+            # The identity part carries J^T J / beta3 exactly; what is dropped here is
+            # the D-part's small corrections to it.
+            self.hess_rank = rh = min(r, int(np.sum(D > hess_rtol * scale)))
+        else:
+            # M x M: every direction, for values and the Hessian alike. With no identity
+            # part, A's largest eigenvalues are K_ZZ's near-null (jitter) directions,
+            # where k_Z has almost nothing: a rank cut by |D| would keep those and drop
+            # what J^T A J is made of.
+            self.eig_rank = self.hess_rank = r = rh = N
         self.D_dropped = float(np.max(np.abs(D[r:]), initial=0.0))
         # Rows [alpha^T; U^T]: one product gives the pose mean and the projections
         # z = U^T k that s(x) needs; the leading rows serve the Hessian.
         self.F_exact = np.ascontiguousarray(np.vstack([alpha.T, U.T]))
-        self.inv_e_exact = np.ascontiguousarray(1.0 / e)
+        self.inv_e_exact = np.ascontiguousarray(e_inv)
         self.F = np.ascontiguousarray(self.F_exact[: M + r])
         self.inv_e = np.ascontiguousarray(self.inv_e_exact[:r])
         self._U = np.ascontiguousarray(U[:, :r])
@@ -162,8 +197,9 @@ class FastPosterior:
         self._xb = np.ones(d + 2)
         self._k = np.empty(N)
         self._rest = np.empty(N)
-        # See _projections: |k|^2 <= N variance^2, s >= beta3.
-        self.stiff = 1e-16 * N * rec.variance**2 / rec.noise**2 > 1e-10
+        # See _projections: |k|^2 <= N variance^2, s >= beta3. Without an identity part
+        # (sparse) the rest is not needed at all.
+        self.stiff = identity > 0 and 1e-16 * N * rec.variance**2 / rec.noise**2 > 1e-10
         self._no_rest = np.zeros(N)
         # the U-part's coefficients of K^-1 k: see derivatives
         self._C1 = np.empty(r)
@@ -174,7 +210,7 @@ class FastPosterior:
         # ((X^T diag(k)) F_hess^T)^T: a product with rows of F, which the value has just
         # read (a precomputed F_hess (x) X would be another matrix as large as F to keep
         # in the cache).
-        self._X_T = np.ascontiguousarray(X.T)
+        self._X_T = np.ascontiguousarray(basis.T)
         self._kX = np.empty((d, N))
         self.D_hess = np.ascontiguousarray(D[:rh])
         self._S = np.empty((d + 1, M + rh))
@@ -182,10 +218,15 @@ class FastPosterior:
         self._c = np.empty(M + rh)
 
         # -- dynamics kernel --
-        X_in = np.ascontiguousarray(posterior.dynamics_inputs, dtype=float)
+        dyn_sparse = posterior.dynamics_sparse
+        if dyn_sparse is None:
+            X_in = np.ascontiguousarray(posterior.dynamics_inputs, dtype=float)
+            dyn_alpha = np.asarray(posterior.dynamics_alpha, dtype=float)  # K_X^-1 X_out
+        else:  # the same sums over the inducing inputs
+            X_in = np.ascontiguousarray(dyn_sparse.inducing, dtype=float)
+            dyn_alpha = np.asarray(dyn_sparse.alpha, dtype=float)
         self.X_in = X_in
         self.n_in = len(X_in)
-        dyn_alpha = np.asarray(posterior.dynamics_alpha, dtype=float)  # K_X^-1 X_out
         self.dyn_var = dyn.variance
         self.dyn_linear = dyn.linear
         self.dyn_noise = dyn.noise
@@ -203,10 +244,16 @@ class FastPosterior:
         self._xb_dyn = np.ones(self.state_dim + 2)
         # sigma_X^2 = k(x, x) - |L^-1 k|^2 with the posterior's own Cholesky factor of
         # K_X (the reference's formula, so both agree to round-off): one BLAS triangular
-        # solve (dtrsv, N^2 / 2 multiply-adds).
-        chol = posterior.dynamics_cholesky
-        assert chol is not None  # an exact posterior (the filter builds none for sparse)
-        self._dyn_chol = np.asfortranarray(chol, dtype=float)
+        # solve (dtrsv, N^2 / 2 multiply-adds). Sparse: SparseGP.variance's two factors,
+        # k(x, x) - |Lu^-1 k|^2 + |LB^-1 Lu^-1 k|^2.
+        if dyn_sparse is None:
+            chol = posterior.dynamics_cholesky
+            assert chol is not None  # an exact posterior has its factor
+            self._dyn_chol = np.asfortranarray(chol, dtype=float)
+            self._dyn_bound_chol: np.ndarray | None = None
+        else:
+            self._dyn_chol = np.asfortranarray(dyn_sparse.inducing_cholesky, dtype=float)
+            self._dyn_bound_chol = np.asfortranarray(dyn_sparse.bound_cholesky, dtype=float)
         self._dyn_k = np.empty(self.n_in)
         self.step_variance = float(posterior.step_variance)
 
@@ -251,6 +298,9 @@ class FastPosterior:
         k += self._eb[: self.n_in]
         v = _dtrsv(self._dyn_chol, k, lower=1)
         var = self.dyn_var + self.dyn_linear * _dot(x, x) + self.dyn_noise - _dot(v, v)
+        if self._dyn_bound_chol is not None:
+            w = _dtrsv(self._dyn_bound_chol, v, lower=1)
+            var += _dot(w, w)
         return mean, max(var, self.noise_floor)
 
     def rollout(self, path: np.ndarray, previous: np.ndarray | None = None) -> None:
@@ -290,11 +340,11 @@ class FastPosterior:
 
     # -- reconstruction -----------------------------------------------------------------
     def rec_kernel_rows(self, P: np.ndarray) -> np.ndarray:
-        """k_Y(P_a, X_i) for the rows of ``P``: (len(P), N)."""
+        """k_Y(P_a, B_i) for the rows of ``P`` and the basis points B: (len(P), len(B))."""
         inv_l2 = self.rec_inv_l2
         a = 0.5 * inv_l2 * np.einsum("ij,ij->i", P, P)
         if a.max() > self._EXPANSION_LIMIT:
-            diff = P[:, None, :] - self.X[None]
+            diff = P[:, None, :] - self.basis[None]
             E = np.einsum("aij,aij->ai", diff, diff) * (-0.5 * inv_l2) + self._rec_log_var
         else:
             Pb = np.empty((len(P), self.dim + 2))
@@ -346,7 +396,7 @@ class FastPosterior:
         """s = k(x, x) - k^T K_Y^-1 k (floored) and ``z / e``, from :meth:`_projections`."""
         z = G[self.n_joints :]
         ez = inv_e * z
-        s = self.k_self - _dot(z, ez) - rr / self.rec_noise
+        s = self.k_self - _dot(z, ez) - rr * self.identity
         return max(s, self.noise_floor), ez
 
     def latent_variance(self, k: np.ndarray) -> float:
@@ -395,7 +445,7 @@ class FastPosterior:
         ~1e-6 through a Cholesky solve, which moves the optimum by ~1e-5 length-scales.
         """
         M = self.n_joints
-        k = self._kernel(self._rec_aug, self.X, self.rec_inv_l2, self._rec_log_var, x, self._k)
+        k = self._kernel(self._rec_aug, self.basis, self.rec_inv_l2, self._rec_log_var, x, self._k)
         F, G, inv_e, rest, rr = self._projections(k)
         s, ez = self._variance(G, inv_e, rr)
         resid = target.centred - G[:M]
@@ -424,7 +474,7 @@ class FastPosterior:
         # K^-1 k = U (z / e) + rest / beta3 (see _projections)
         #        = k / beta3 - U (z / beta3 - z / e) where beta3 is not small.
         gamma = n / s - q / (s * s)
-        inv_noise = 1.0 / self.rec_noise
+        inv_noise = self.identity  # 1 / beta3 (exact), 0 (sparse)
         # wr^T F[:M] and the U-part of K^-1 k as two vector-matrix products: one product
         # of F with a half-zero 2-row matrix took 3.5x as long (numpy's small gemm).
         h = np.dot(wr, F[:M], out=self._Y[0])
@@ -445,7 +495,7 @@ class FastPosterior:
         np.multiply(kinv_k, k, out=W[2])
         # sums of w_i [1, x_i, x_i x_i^T] for w = h k, k^2 and (K^-1 k) k
         hk, mom_kk, mom_ik = (W @ self._moments).tolist()
-        g2 = -gamma / self.rec_noise
+        g2 = -gamma * self.identity
         m0h, m1h = hk[0], hk[1 : 1 + d]
         # J^T h = (sum_i h_i k_i x_i - x sum_i h_i k_i) / l^2
         grad = [(m1h[a] - xl[a] * m0h) * inv_l2 for a in range(d)]

@@ -130,8 +130,7 @@ class LatentFilter:
             raise ValueError(f"n_starts must be an integer >= 1, got {n_starts!r}")
         if prior not in PRIORS:
             raise ValueError(f"prior must be one of {PRIORS}, got {prior!r}")
-        sparse = posterior.approximation == "sparse"
-        if fast is not None and (sparse or fast.posterior is not posterior):
+        if fast is not None and fast.posterior is not posterior:
             raise ValueError("fast was built for another posterior")
         if correction is not None:
             if not isinstance(correction, StackedCorrection) or not hasattr(correction, "weights_"):
@@ -151,14 +150,10 @@ class LatentFilter:
         )
         if not 1 <= self.min_observed <= n_joints:
             raise ValueError(f"min_observed must be between 1 and {n_joints}, got {min_observed!r}")
-        # The Newton solver's arrays (FastPosterior) need the exact N x N factors: a
-        # sparse posterior is solved by the scipy reference, whatever solver says.
-        self.solver = "scipy" if sparse else solver
+        self.solver = solver
         self.check_training = bool(check_training)
         self.n_starts = int(n_starts)
-        self.fast_: FastPosterior | None = None
-        if not sparse:
-            self.fast_ = fast if fast is not None else FastPosterior(posterior)
+        self.fast_ = fast if fast is not None else FastPosterior(posterior)
         self.prior = prior
         self._prior_widening = posterior.step_variance if prior == "widened" else 0.0
         self.latent_: np.ndarray | None = None
@@ -260,11 +255,7 @@ class LatentFilter:
         prior = None
         if previous_latent is not None:
             state = self._state(previous_latent)
-            if self.fast_ is None:
-                means, variances = self.posterior.predict_next_latent(state[None])
-                mean, var = means[0], float(variances[0])
-            else:
-                mean, var = self.fast_.dynamics(state)
+            mean, var = self.fast_.dynamics(state)
             prior = (mean, var + self._prior_widening)
         return self._infer(pose, observed, prior)
 
@@ -291,7 +282,7 @@ class LatentFilter:
         self, pose: np.ndarray, observed: np.ndarray, prior: LatentPrior | None
     ) -> np.ndarray:
         fast = self.fast_
-        if fast is None or self.solver == "scipy":
+        if self.solver == "scipy":
             self.iterations_ = 0
             return self._scipy_infer(pose, self.posterior.target(pose, observed), prior)
         target = InferenceTarget(pose, observed, fast.mean, fast.w2)
@@ -357,7 +348,7 @@ class LatentFilter:
         if n_ahead < 1:
             raise ValueError(f"horizon must be >= 1, got {horizon!r}")
         fast = self.fast_
-        if fast is None or self.solver == "scipy":
+        if self.solver == "scipy":
             return self._step_reference(pose, observed, n_ahead)
         prior = None
         if self.latent_ is not None:
@@ -451,17 +442,6 @@ class LatentFilter:
         recent = np.atleast_2d(np.asarray(start_latent, dtype=float))
         self._state(recent)  # checks
         fast = self.fast_
-        if fast is None:  # a sparse posterior: its own predictive equations
-            posterior = self.posterior
-            path = np.empty((int(n_steps) + 1, posterior.n_components))
-            path[0] = recent[-1]
-            before = recent[-2] if len(recent) > 1 else recent[-1]
-            for i in range(int(n_steps)):
-                state = posterior.dynamics_state(
-                    np.vstack([path[i - 1] if i > 0 else before, path[i]])
-                )
-                path[i + 1] = posterior.predict_next_latent(state[None])[0][0]
-            return path, posterior.latent_to_pose(path)[0]
         path = np.empty((int(n_steps) + 1, fast.dim))
         path[0] = recent[-1]
         fast.rollout(path, previous=recent[-2] if len(recent) > 1 else None)
