@@ -33,11 +33,13 @@ Totals: ``cases`` (a count), ``cases_settling``, ``cases_keeping_cycle`` and
 ``cases_keeping_cycle_full_range``;
 ``case_results`` holds the cases.
 For the shipped walk_forward, ``walk_forward`` holds ``objective_gpdm`` and
-``objective_bgpdm``, the same configuration fitted unbalanced and balanced at the
-paper's budget (I=50, L=10), beside Wang's fits in issue #11 (his code on the same
-500 frames, scored by this project's L: -72,393 GPDM, -135,801 B-GPDM; the project's
-own then: -71,896 and -132,522), and whether each reaches Wang's. The shipped bags are
-remade by ``bags/remake.py``: those references hold for the bags as they were then.
+``objective_bgpdm``, the paper configuration (:meth:`TrainingConfig.paper`, Wang's
+model: first-order dynamics, no floors, whatever ``--config`` is) fitted unbalanced and
+balanced at the paper's budget (I=50, L=10), beside Wang's fits (his GPDM code run under Octave on the
+same 500 frames of today's bag, first-order dynamics, the same priors, I=50 x 10 SCG
+cycles, scored by this project's L: -81,552 GPDM, -143,148 B-GPDM; the paper
+configuration's fits with plain L-BFGS-B, before its noise variances were bounded at
+the floor: -81,246 and -140,603), and whether each reaches Wang's.
 
 ``--config`` picks the model (``_cases.model_config`` describes each): ``default``
 (the trainer's, :class:`nao_gpdm.training.TrainingConfig`), ``paper`` (the paper's
@@ -94,9 +96,10 @@ MIN_AMPLITUDE_RATIO = 0.8
 QUICK_ITERATIONS = (5, 5)
 PAPER_ITERATIONS = (50, 10)
 #: Issue #11: Wang's fits of the shipped walk_forward (500 x 23, 100 Hz, I=50, L=10)
-#: scored by this project's L, and the project's own fits then.
-WANG_OBJECTIVE = {"gpdm": -72_393.0, "bgpdm": -135_801.0}
-PROJECT_OBJECTIVE_THEN = {"gpdm": -71_896.0, "bgpdm": -132_522.0}
+#: scored by this project's L, and the paper configuration's own fits, both measured on
+#: the bag as remade by bags/remake.py (2026-12-22; the issue's numbers are the old bag's).
+WANG_OBJECTIVE = {"gpdm": -81_552.0, "bgpdm": -143_148.0}
+PROJECT_OBJECTIVE_THEN = {"gpdm": -81_246.0, "bgpdm": -140_603.0}
 
 Progress = Callable[[str], None]
 
@@ -285,8 +288,8 @@ def walk_forward_objectives(
     out: dict[str, Any] = {
         "n_outer": config.n_outer,
         "n_inner": config.n_inner,
-        "reference_note": "Wang's and the project's L of issue #11 are for the shipped "
-        "walk_forward as it was then; a bag remade since (bags/remake.py) is not comparable",
+        "reference_note": "Wang's code (Octave) and the paper configuration with plain "
+        "L-BFGS-B, on today's walk_forward (remade since issue #11's numbers)",
     }
     for key, balanced in (("gpdm", False), ("bgpdm", True)):
         case = bag_case("walk_forward", replace(config, balanced=balanced))
@@ -327,7 +330,7 @@ def main(argv: Sequence[str] | None = None) -> None:
         results = [run_case(case, _stderr) for case in cases]
         known = {_config_key(c): r["objective"] for c, r in zip(cases, results)}
         walk = walk_forward_objectives(
-            replace(config, n_outer=paper_outer, n_inner=paper_inner), known, _stderr
+            TrainingConfig.paper(n_outer=paper_outer, n_inner=paper_inner), known, _stderr
         )
     report = {
         "benchmark": "generate",

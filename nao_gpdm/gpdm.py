@@ -58,7 +58,10 @@ if TYPE_CHECKING:  # the online package imports nothing of this module at run ti
 
 log = logging.getLogger(__name__)
 
-OPTIMIZERS = ("L-BFGS-B", "CG", "BFGS")
+#: scipy's optimisers, and ``"L-BFGS-B-bounded"``: L-BFGS-B on ln(noise) of each free noise
+#: variance, bounded below at the noise floor (see :meth:`GPDMObjective.noise_entries`).
+OPTIMIZERS = ("L-BFGS-B", "L-BFGS-B-bounded", "CG", "BFGS")
+BOUNDED_OPTIMIZER = "L-BFGS-B-bounded"
 DYNAMICS_ORDERS = (1, 2)
 #: How the dynamics kernel's hyper-parameters are fitted (``GPDM(dynamics_schedule=...)``).
 DYNAMICS_SCHEDULES = ("free", "fixed", "anneal")
@@ -170,6 +173,19 @@ class GPDMObjective:
         self.dynamics_kernel.set_free_log_params(vector[n_x + n_y :])
         return vector[:n_x].reshape(self.n_frames, self.latent_dim)
 
+    def noise_entries(self) -> tuple[np.ndarray, np.ndarray]:
+        """Where the free noise variances (beta3, alpha4) sit in the packed vector, and
+        their floors (the packed entry is ln(noise - floor))."""
+        at, floors = [], []
+        offset = self.n_frames * self.latent_dim
+        for kernel in (self.reconstruction_kernel, self.dynamics_kernel):
+            position = kernel.free_noise_position
+            if position is not None:
+                at.append(offset + position)
+                floors.append(kernel.noise_floor)
+            offset += kernel.n_free
+        return np.array(at, dtype=np.intp), np.array(floors)
+
     def begin_iteration(self, latent: np.ndarray) -> None:
         """An outer iteration of :meth:`GPDM.fit` starts from ``latent``: the exact
         objective has nothing to re-choose (the sparse one re-chooses its inducing
@@ -277,6 +293,64 @@ class GPDMObjective:
         return value, grad
 
 
+class LogNoiseCoordinates:
+    """``objective`` with each free noise variance as ln(noise) instead of the packed
+    ln(noise - floor) (``optimizer="L-BFGS-B-bounded"``): call it with the vector in
+    these coordinates for ``(L, dL/dvector)`` in them; :attr:`bounds` holds L-BFGS-B's
+    lower bound on those entries, ln(floor (1 + 1e-6))."""
+
+    def __init__(self, objective: GPDMObjective, size: int):
+        self.objective = objective
+        self.at, self.floors = objective.noise_entries()
+        self.bounds: list[tuple[float | None, float | None]] = [(None, None)] * size
+        for i, floor in zip(self.at, self.floors):
+            self.bounds[i] = (float(np.log(floor * (1.0 + 1e-6))), None)
+
+    def to_log_noise(self, vector: np.ndarray) -> np.ndarray:
+        w = np.array(vector, dtype=float)
+        w[self.at] = np.log(self.floors + np.exp(vector[self.at]))
+        return w
+
+    def to_offset(self, w: np.ndarray) -> np.ndarray:
+        vector = np.array(w, dtype=float)
+        vector[self.at] = np.log(np.exp(w[self.at]) - self.floors)
+        return vector
+
+    def offset_gradient(self, w: np.ndarray, gradient: np.ndarray) -> np.ndarray:
+        """dL/d(packed vector) from dL/dw at ``w``."""
+        noise = np.exp(w[self.at])
+        out = np.array(gradient, dtype=float)
+        out[self.at] *= (noise - self.floors) / noise
+        return out
+
+    def __call__(self, w: np.ndarray) -> tuple[float, np.ndarray]:
+        value, grad = self.objective(self.to_offset(w))
+        noise = np.exp(w[self.at])
+        grad[self.at] *= noise / (noise - self.floors)  # d ln(noise - floor) / d ln(noise)
+        return value, grad
+
+
+def _bounded_noise_round(
+    objective: GPDMObjective, vector: np.ndarray, n_inner: int
+) -> tuple[np.ndarray, float, np.ndarray]:
+    """``n_inner`` L-BFGS-B iterations in :class:`LogNoiseCoordinates`; returns the
+    packed vector, L and dL/dvector in the objective's own coordinates."""
+    coordinates = LogNoiseCoordinates(objective, len(vector))
+    start = coordinates.to_log_noise(vector)
+    lows = np.array([coordinates.bounds[i][0] for i in coordinates.at], dtype=float)
+    start[coordinates.at] = np.maximum(start[coordinates.at], lows)
+    result = minimize(
+        coordinates,
+        start,
+        jac=True,
+        method="L-BFGS-B",
+        bounds=coordinates.bounds,
+        options={"maxiter": n_inner},
+    )
+    gradient = coordinates.offset_gradient(result.x, result.jac)
+    return coordinates.to_offset(result.x), float(result.fun), gradient
+
+
 @dataclass(frozen=True)
 class FitRecord:
     """How a fit went: what :meth:`GPDM.fit` measured, and what a model file keeps."""
@@ -303,7 +377,17 @@ class GPDM(ParamsMixin):
     reduction_params : extra keyword arguments for ``make_reduction``.
     balanced : B-GPDM (dynamics term weighted by M/d, eq. 18) if True, else GPDM.
     n_outer, n_inner : Algorithm 3's I and L.
-    optimizer : ``"L-BFGS-B"`` (default), ``"CG"`` or ``"BFGS"`` (scipy).
+    optimizer : ``"L-BFGS-B"`` (default), ``"CG"`` or ``"BFGS"`` (scipy), or
+        ``"L-BFGS-B-bounded"``: L-BFGS-B with each free noise variance as ln(noise) and a
+        lower bound just above its floor, instead of ln(noise - floor). Near the floor
+        the latter's gradient vanishes (dL/d ln(noise - floor) = (noise - floor) dL/dnoise),
+        so a fit that wants the floor only creeps towards it; Wang's code optimises
+        ln(1 / noise) and clips there. Measured on the shipped walk at I=50, L=10: the
+        paper configuration's dynamics noise ended at 2.2e-6 (GPDM) / 1.5e-6 (B-GPDM)
+        and L 300 / 2,500 above Wang's, nearly all of it that noise; bounded, it reaches
+        the floor and L -81,674 / -143,102 against his -81,552 / -143,148. It gained
+        nothing in prediction or rollouts there, and fitted the hand wave worse at that
+        budget, so only the paper configuration uses it.
     kappa : scale of the half-normal prior on each w_m.
     noise_floor : lower bound of both noise variances (of the default kernels) and of
         every predictive variance.
@@ -794,7 +878,9 @@ class GPDM(ParamsMixin):
             resumed = objective.unpack(vector)
             objective.begin_iteration(resumed)
             objective.weights = objective.optimal_weights(resumed)
-            if self.n_inner > 0:
+            if self.n_inner > 0 and self.optimizer == BOUNDED_OPTIMIZER:
+                vector, value, gradient = _bounded_noise_round(objective, vector, self.n_inner)
+            elif self.n_inner > 0:
                 result = minimize(
                     objective,
                     vector,

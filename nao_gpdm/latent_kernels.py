@@ -224,6 +224,12 @@ class LatentKernel:
     def n_free(self) -> int:
         return int(self.free.sum())
 
+    @property
+    def free_noise_position(self) -> int | None:
+        """The noise variance's index among the free log-parameters (None when fixed)."""
+        noise = self._noise % len(self.names)
+        return int(np.sum(self.free[:noise])) if self.free[noise] else None
+
     def get_free_log_params(self) -> np.ndarray:
         return np.log(self.values[self.free] - self.floors[self.free])
 

@@ -84,6 +84,7 @@ PAPER_FIELDS: Mapping[str, Any] = MappingProxyType(
         "dynamics_schedule": "free",
         "joint_noise_floor": None,
         "correction": "none",
+        "optimizer": "L-BFGS-B-bounded",
     }
 )
 
@@ -108,7 +109,12 @@ class TrainingConfig:
 
     The defaults are the paper's model (B-GPDM, 3-D, I=50, L=10) with the product's
     departures, each measured (:data:`PAPER_FIELDS` are the paper's values,
-    :meth:`paper` its configuration, which the study runs):
+    :meth:`paper` its configuration; it fits with ``optimizer="L-BFGS-B-bounded"``, the
+    noise variances as logarithms bounded at their floor, with which the paper's model
+    reaches the L of Wang's own code on the shipped walk; the product's fits keep plain
+    L-BFGS-B, which fitted the hand wave better at the same budget and gained nothing in
+    prediction; the study runs :class:`~nao_gpdm.gpdm.GPDM`'s defaults, the paper's model
+    with plain L-BFGS-B):
 
     - ``reduction="pca"`` of the unscaled centred angles (``standardize=False``; Wang's
       initialisation) instead of RBF-HT set A kernel PCA, and ``dynamics_order=2``

@@ -32,7 +32,8 @@ same without ROS). A job, not a server: it loads, fits, writes the model file an
   the model assumes on any joint (caps W); 0 for none (the paper's model; see
   ``nao_gpdm.training.TrainingConfig`` for what it measured).
 - ``n_outer`` (int, default 50) and ``n_inner`` (int, default 10): Algorithm 3's I and L.
-- ``optimizer`` (string, default ``L-BFGS-B``; or ``CG``, ``BFGS``).
+- ``optimizer`` (string, default ``L-BFGS-B``; or ``L-BFGS-B-bounded`` (the noise
+  variances as bounded logarithms, the paper configuration's), ``CG``, ``BFGS``).
 - ``seed`` (int, default 0): seeds the reduction where it is random.
 - ``approximation`` (string, default ``exact``): ``exact`` GPs (METHOD.md §3) or
   ``sparse``, both GPs through ``inducing_points`` inducing inputs (O(N M^2), for long
@@ -165,7 +166,7 @@ class TrainerNode(Node):
         )
         declare("n_outer", 50, d(description="outer iterations I"))
         declare("n_inner", 10, d(description="optimiser steps per outer iteration L"))
-        declare("optimizer", "L-BFGS-B", d(description="L-BFGS-B | CG | BFGS"))
+        declare("optimizer", "L-BFGS-B", d(description="L-BFGS-B | L-BFGS-B-bounded | CG | BFGS"))
         declare("seed", 0, d(description="seed of random reductions"))
         declare(
             "approximation",

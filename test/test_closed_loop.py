@@ -56,9 +56,15 @@ _NS = 1_000_000_000
 @pytest.fixture(scope="module")
 def walk(shared_data: Path) -> TrainingData:
     motion = load_motion(shared_data / "webots_nao" / "Forwards50.motion", rate_hz=RATE_HZ)
-    # The paper's model: its rollout on this walk keeps the cycle (period ratio 0.996,
-    # amplitude 0.961), which is what generate mode is tested with here.
-    config = replace(TrainingConfig.paper(), rate_hz=RATE_HZ, joint_names=(), n_frames=TRAIN_FRAMES)
+    # The paper's model as plain L-BFGS-B fits it (the GPDM's default optimiser): its
+    # rollout on this walk keeps the cycle (period ratio 0.996, amplitude 0.961), which is
+    # what generate mode is tested with here.
+    config = replace(
+        TrainingConfig.paper(optimizer="L-BFGS-B"),
+        rate_hz=RATE_HZ,
+        joint_names=(),
+        n_frames=TRAIN_FRAMES,
+    )
     return prepare_training_data([motion], config)
 
 

@@ -467,3 +467,48 @@ def test_objective_pinned_to_a_hand_computed_case(weight):
     # The same number as a literal, so a change in the formulas above shows too.
     pinned = {1.0: 3355.7295002, 3.0: 10045.6568289}[weight]
     assert value == pytest.approx(pinned, abs=1e-6)
+
+
+# -- L-BFGS-B with bounded log-noise --------------------------------------------------------
+
+
+def test_log_noise_coordinates_find_the_noise_and_keep_the_gradient():
+    from nao_gpdm.gpdm import LogNoiseCoordinates
+
+    obj, latent = _objective([40], 2.0)
+    vector = obj.pack(latent)
+    coordinates = LogNoiseCoordinates(obj, len(vector))
+    n_x = latent.size
+    # beta1 is fixed: [beta2, beta3] then [alpha1..alpha4]; the noises are beta3 and alpha4
+    np.testing.assert_array_equal(coordinates.at, [n_x + 1, n_x + 2 + 3])
+    w = coordinates.to_log_noise(vector)
+    np.testing.assert_allclose(
+        np.exp(w[coordinates.at]),
+        [obj.reconstruction_kernel.noise, obj.dynamics_kernel.noise],
+        rtol=1e-12,
+    )
+    np.testing.assert_allclose(coordinates.to_offset(w), vector, rtol=1e-12, atol=1e-12)
+    value, grad = coordinates(w)
+    assert value == pytest.approx(obj(vector)[0], rel=1e-13)
+    h = 1e-6
+    for i in coordinates.at:
+        step = np.zeros_like(w)
+        step[i] = h
+        numeric = (coordinates(w + step)[0] - coordinates(w - step)[0]) / (2 * h)
+        assert grad[i] == pytest.approx(numeric, rel=1e-6)
+    np.testing.assert_allclose(coordinates.offset_gradient(w, grad), obj(vector)[1], rtol=1e-9)
+
+
+def test_the_bounded_optimizer_respects_the_floor_and_fits_at_least_as_well():
+    poses = _toy_poses(60)
+    fits = {
+        opt: GPDM(reduction="pca", n_outer=6, n_inner=10, optimizer=opt).fit(poses)
+        for opt in ("L-BFGS-B", "L-BFGS-B-bounded")
+    }
+    bounded = fits["L-BFGS-B-bounded"]
+    assert bounded.optimizer_ == "L-BFGS-B-bounded"
+    for kernel in (bounded.reconstruction_kernel_, bounded.dynamics_kernel_):
+        assert kernel.noise >= kernel.noise_floor * (1 + 1e-6) * (1 - 1e-12)
+    history = bounded.objective_history_
+    assert np.all(np.diff(history) <= 1e-9 * np.abs(history[1:]))
+    assert history[-1] <= fits["L-BFGS-B"].objective_history_[-1] + 1e-9 * abs(history[-1])

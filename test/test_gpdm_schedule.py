@@ -35,9 +35,20 @@ def test_gradient_with_held_dynamics_matches_central_differences():
     vector = obj.pack(rng.normal(size=(30, 3)))
     assert len(vector) == 30 * 3 + 2  # beta2, beta3; no alpha
     _, grad = obj(vector)
-    h = 1e-5
+
+    def f(v):
+        return obj(v)[0]
+
+    # L is ~1e7 here (the held dynamics noise is 2e-6), so a two-point difference's
+    # round-off (~eps L / h) and truncation meet near 1e-5 relative: the five-point
+    # stencil (truncation O(h^4)) at a larger step keeps both ~1e-7.
+    h = 3e-4
     numeric = np.array(
-        [(obj(vector + e)[0] - obj(vector - e)[0]) / (2 * h) for e in np.eye(len(vector)) * h]
+        [
+            (8 * (f(vector + e) - f(vector - e)) - (f(vector + 2 * e) - f(vector - 2 * e)))
+            / (12 * h)
+            for e in np.eye(len(vector)) * h
+        ]
     )
     rel = np.abs(grad - numeric) / np.maximum(np.abs(numeric), np.max(np.abs(numeric)) * 1e-3)
     assert np.max(rel) < 1e-5

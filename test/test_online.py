@@ -14,6 +14,7 @@ import pytest
 from scipy.linalg import cho_factor, cho_solve
 from scipy.optimize import minimize
 
+import nao_gpdm.online.filter as filter_module
 from nao_gpdm.gpdm import GPDM
 from nao_gpdm.joints import DEFAULT_JOINT_NAMES
 from nao_gpdm.online import FastPosterior, FilterStep, LatentFilter
@@ -524,3 +525,57 @@ def test_second_order_steps_equal_the_posterior_formulas(walk_second_order):
         np.testing.assert_allclose(step.gpdm_horizon, pose + restored[1:] - restored[0], atol=1e-9)
         previous = step.latent
     assert filt.fallbacks_ == 0
+
+
+def test_a_pulled_optimum_is_searched_from_the_training_latents(walk, direct, monkeypatch):
+    """Priors a little ahead of or behind the pose's phase: where no training latent's
+    value beats the prior basin's optimum (the value gate alone keeps that basin),
+    the pull check finds a lower optimum, never a higher one, and on some frames the
+    global MAP (not on all: it searches from the best training latent only)."""
+    model, test = walk
+    new = LatentFilter(model)
+    monkeypatch.setattr(filter_module, "PULL_CHECK", np.inf)
+    old = LatentFilter(model)
+    gains, at_map = 0, 0
+    for t in range(0, 300, 10):
+        for shift in (-8, -5, 5, 8):
+            i = int(np.clip(20 + t + shift, 0, N_TRAIN - 1))
+            previous = model.latent_[i]
+            prior = direct.prior(previous)
+            monkeypatch.setattr(filter_module, "PULL_CHECK", np.inf)
+            checks = old.checks_
+            off = old.infer(test[t], previous)
+            value_gate_fired = old.checks_ > checks
+            monkeypatch.undo()
+            on = new.infer(test[t], previous)
+            f_on, f_off = direct(on, test[t], prior=prior), direct(off, test[t], prior=prior)
+            assert f_on <= f_off + 1e-9 * abs(f_off)
+            if f_on < f_off - 1.0 and not value_gate_fired:
+                x_map, f_map = direct.global_map(test[t], prior=prior)
+                assert f_map <= f_on + 1e-9 * abs(f_on)
+                gains += 1
+                at_map += bool(np.allclose(on, x_map, atol=1e-6))
+    assert gains and at_map, "the pull check never gained: the test no longer tests it"
+
+
+def test_newton_gives_up_near_a_known_optimum(walk):
+    model, test = walk
+    filt = LatentFilter(model)
+    fast = filt.fast_
+    target = InferenceTarget(test[0], np.ones(test.shape[1], bool), fast.mean, fast.w2)
+    x, f, evaluations = fast.newton(model.latent_[20], target, None)
+    assert fast.last_evaluations == evaluations
+    start = x + 0.05 * fast.rec_lengthscale
+    assert fast.newton(start, target, None) is not None  # converges to x ...
+    assert fast.newton(start, target, None, avoid=(x, f)) is None  # ... so it gives up
+    assert fast.last_evaluations == 1
+    # a start in another basin is searched to its own optimum, avoid or not
+    others = 0
+    for start in model.latent_[::20]:
+        a = fast.newton(start, target, None)
+        if a is None or np.linalg.norm(a[0] - x) < 0.3 * fast.rec_lengthscale:
+            continue
+        b = fast.newton(start, target, None, avoid=(x, f))
+        assert b is not None and np.allclose(a[0], b[0]) and a[2] == b[2]
+        others += 1
+    assert others, "no start found another optimum: the test no longer tests it"

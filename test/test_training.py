@@ -134,7 +134,9 @@ def test_defaults_are_the_papers_setup_with_the_products_departures():
         joint_noise_floor=None,
         dynamics_schedule="free",
         correction="none",
+        optimizer="L-BFGS-B-bounded",
     )
+    assert (config.optimizer, paper.optimizer) == ("L-BFGS-B", "L-BFGS-B-bounded")
     assert (config.n_components, config.balanced) == (3, True)
     assert (config.topic, config.rate_hz) == ("/joint_states", 100.0)
     model = TrainingConfig(n_outer=7, n_inner=4, balanced=False, seed=3).make_model()

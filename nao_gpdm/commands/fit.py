@@ -126,7 +126,13 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     group.add_argument(
         "--inner", "-L", type=int, default=10, help="optimiser steps per iteration L (default: 10)"
     )
-    group.add_argument("--optimizer", choices=OPTIMIZERS, default="L-BFGS-B")
+    group.add_argument(
+        "--optimizer",
+        choices=OPTIMIZERS,
+        default=None,
+        help=f"the fit's optimiser (default: {TrainingConfig.optimizer}, with --paper "
+        f"{PAPER_FIELDS['optimizer']}: the noise variances bounded at their floor)",
+    )
     group.add_argument(
         "--approximation",
         choices=APPROXIMATIONS,
@@ -223,7 +229,7 @@ def config_from_args(args: argparse.Namespace, joint_names: tuple[str, ...] | No
             **floors,
             n_outer=args.iterations,
             n_inner=args.inner,
-            optimizer=args.optimizer,
+            optimizer=chosen("optimizer"),
             seed=args.seed,
             approximation=args.approximation,
             inducing_points=args.inducing_points,

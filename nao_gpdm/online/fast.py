@@ -86,6 +86,9 @@ class FastPosterior:
     # Beyond this |x|^2 / (2 l^2) the expanded squared distance loses its digits (and
     # any kernel value is 0 anyway): the direct form is used instead.
     _EXPANSION_LIMIT = 1e5
+    # newton(avoid=...): within this many length-scales of the known optimum (and
+    # above its value) a search is taken to be converging to it.
+    _AVOID_RADIUS = 0.2
 
     def __init__(
         self,
@@ -193,6 +196,7 @@ class FastPosterior:
         self._U = np.ascontiguousarray(U[:, :r])
         self.exact_tol = float(exact_tol)
         self.last_hessian: list[list[float]] | None = None
+        self.last_evaluations = 0  # objective values of the last newton call
         self.exact_evaluations = 0
         self._xb = np.ones(d + 2)
         self._k = np.empty(N)
@@ -580,6 +584,7 @@ class FastPosterior:
         xtol: float = 1e-4,
         reuse: float = 1e-3,
         hessian: list[list[float]] | None = None,
+        avoid: tuple[np.ndarray, float] | None = None,
     ) -> tuple[np.ndarray, float, int] | None:
         """Trust-region Newton from ``x0`` (lengths in units of the kernel length-scale).
 
@@ -602,16 +607,30 @@ class FastPosterior:
         first step, which then needs the gradient only; it is replaced by the
         Hessian at the current point as soon as a step from it fails. The Hessian
         of the final step is left in ``last_hessian``.
+
+        ``avoid``: a known optimum ``(x, f(x))``; the search gives up (None) once the
+        start or an accepted point is within ``_AVOID_RADIUS`` length-scales of it with
+        a higher value: from there it converges to that optimum. The filter's search
+        for another basin mostly ends there (on the synthetic walk three in four of
+        them did, after ~8 evaluations each); the optima it found elsewhere were all
+        more than 0.3 length-scales away and never came within 0.1. The number of
+        evaluations of the call, whatever it returns, is left in ``last_evaluations``.
         """
         x = np.array(x0, dtype=float)
         f = self.value(x, target, prior)
         evaluations = 1
         if not math.isfinite(f):
+            self.last_evaluations = evaluations
+            return None
+        near = (self._AVOID_RADIUS * self.rec_lengthscale) ** 2
+        if avoid is not None and f > avoid[1] and float(np.sum((x - avoid[0]) ** 2)) < near:
+            self.last_evaluations = evaluations
             return None
         fresh = hessian is None  # H was computed at x
         g, H_here = self.derivatives(2 if fresh else 1)
         H_start = H_here if hessian is None else hessian
         if H_start is None or not all_finite(g, H_start):
+            self.last_evaluations = evaluations
             return None
         H: list[list[float]] = H_start
         lengthscale = self.rec_lengthscale
@@ -623,6 +642,7 @@ class FastPosterior:
             if p is not None and max(abs(v) for v in p) <= tol:
                 self.last_hessian = H
                 # the quadratic model's value at the final point
+                self.last_evaluations = evaluations
                 return x + np.array(p), f + 0.5 * sum(a * b for a, b in zip(g, p)), evaluations
             if p is None or size > radius:  # no Newton step, or one beyond the radius
                 p = trust_region_step(H, g, radius)
@@ -648,6 +668,13 @@ class FastPosterior:
                 if all_finite(g_new, H_new):
                     x, f, g, H = x_new, f_new, g_new, H_new
                     fresh = not keep_hessian
+                    if (
+                        avoid is not None
+                        and f > avoid[1]
+                        and float(np.sum((x - avoid[0]) ** 2)) < near
+                    ):
+                        self.last_evaluations = evaluations
+                        return None  # on its way to the known optimum
                     if actual > 0.75 * predicted and size >= 0.99 * radius:
                         radius = min(2.0 * radius, 4.0 * lengthscale)
                     elif actual < 0.25 * predicted:
@@ -659,10 +686,13 @@ class FastPosterior:
                 evaluations += 1
                 g, H_computed = self.derivatives(2)
                 if H_computed is None:  # not with order 2
+                    self.last_evaluations = evaluations
                     return None
                 H, fresh = H_computed, True
                 continue
             radius = 0.25 * size
             if radius < 1e-3 * tol:
+                self.last_evaluations = evaluations
                 return None
+        self.last_evaluations = evaluations
         return None

@@ -34,9 +34,16 @@ from nao_gpdm.correction import StackedCorrection
 from nao_gpdm.online.fast import FastPosterior
 from nao_gpdm.posterior import GPDMPosterior, InferenceTarget, LatentPrior
 
-__all__ = ["PRIORS", "SOLVERS", "FilterStep", "LatentFilter", "causal_pass"]
+__all__ = ["PRIORS", "PULL_CHECK", "SOLVERS", "FilterStep", "LatentFilter", "causal_pass"]
 
 SOLVERS = ("newton", "scipy")
+#: With a prior, a frame whose optimum lies more than this many prior standard
+#: deviations from the prediction is searched from the best training latent too (see
+#: ``check_training``). On benchmarks/scale.py's 500-frame exact model (4 held-out
+#: walks) it takes the Newton filter's 1- and 10-step RMSE from 0.0038 / 0.0243 to
+#: 0.0024 / 0.0202, at most the scipy reference's, searching on ~12 % of the frames
+#: (~+10 % CPU per message); 1.5 was already worse than the reference at 10 steps.
+PULL_CHECK = 1.25
 PRIORS = ("widened", "spec")
 
 
@@ -79,10 +86,11 @@ class LatentFilter:
         equations; for comparisons and benchmarks).
     check_training : with a prior, also evaluate the objective at every training
         latent (cheap: their restored poses and variances are fixed) and search from
-        the best of them too when it beats the optimum found from the prediction, so
-        a filter on a wrong branch of the trajectory (a push, a skipped stretch)
-        finds the motion again. The reference does this with the single training
-        latent whose pose is nearest.
+        the best of them too when it beats the optimum found from the prediction or
+        that optimum is more than :data:`PULL_CHECK` prior standard deviations from
+        the prediction, so a filter on a wrong branch of the trajectory (a push, a
+        skipped stretch) finds the motion again. The reference searches from the
+        single training latent whose pose is nearest on every frame.
     n_starts : without a prior (first pose, after :meth:`reset`), how many starts to
         search from: the training latents with the lowest objective, keeping only
         those more than one length-scale apart.
@@ -296,15 +304,23 @@ class LatentFilter:
                 evaluations += best[2]
                 if self.check_training:
                     # Another basin? The objective at every training latent is cheap.
+                    # A training latent's value is not its basin's optimum (s is small
+                    # there, so the residual term is large): on the synthetic walk's
+                    # held-out frames the reference found a lower optimum than the
+                    # prediction's on 73 frames, and on none of them did a training
+                    # latent's value beat it. On nine in ten of them the pose had
+                    # pulled the optimum more than 1.3 prior standard deviations from
+                    # the prediction (median 2.1; 0.37 on the others), so a pull
+                    # beyond PULL_CHECK is searched too.
                     values = fast.training_values(target, prior)
                     index = int(np.argmin(values))
-                    if values[index] < best[1]:
+                    pull = float(np.sum((best[0] - prior[0]) ** 2))
+                    if values[index] < best[1] or pull > PULL_CHECK**2 * prior[1]:
                         self.checks_ += 1
-                        other = fast.newton(fast.X[index], target, prior)
-                        if other is not None:
-                            evaluations += other[2]
-                            if other[1] < best[1]:
-                                best = other
+                        other = fast.newton(fast.X[index], target, prior, avoid=best[:2])
+                        evaluations += fast.last_evaluations
+                        if other is not None and other[1] < best[1]:
+                            best = other
         else:
             values = fast.training_values(target, None)
             candidates = np.argsort(values)[: max(10, 4 * self.n_starts)]
