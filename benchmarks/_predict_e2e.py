@@ -10,6 +10,9 @@ ROS domain of its own:
   prediction and the latency did not grow over the run (the last tenth's median
   within 2 ms + 2x of the first tenth's: no backlog building up), and
   ``max_rate_hz`` is the highest sustained rate (as achieved by the publisher).
+
+``measure_echo`` does the same against ``_predict_echo.py``, a node that publishes
+each input straight back: the floor rclpy and FastDDS set for any node here.
 """
 
 from __future__ import annotations
@@ -25,6 +28,7 @@ import numpy as np
 from nao_gpdm.launch import node_command, node_process, ros_args, ros_env
 
 PROBE = Path(__file__).resolve().parent / "_predict_probe.py"
+ECHO = Path(__file__).resolve().parent / "_predict_echo.py"
 RAMP_HZ = (250, 500, 600, 700, 800, 900, 1000, 1500, 2000, 3000, 4000)
 
 
@@ -63,11 +67,33 @@ def measure_e2e(
     duration_s: float = 10.0,
     ramp_duration_s: float = 3.0,
 ) -> dict[str, Any]:
+    """The predictor node serving ``model_path``, as the module docstring says."""
     predictor_argv = node_command("predictor") + ros_args(
         model=str(model_path), markers_period_s=0.0, diagnostics_period_s=1.0
     )
-    with node_process(predictor_argv, domain_id, "predictor") as predictor:
-        predictor.wait_for_line("filter: model", timeout=60)
+    return _measure(
+        predictor_argv, "filter: model", domain_id, step_ns, duration_s, ramp_duration_s
+    )
+
+
+def measure_echo(
+    domain_id: int, step_ns: int, duration_s: float = 10.0, ramp_duration_s: float = 3.0
+) -> dict[str, Any]:
+    """The same measures against the echo node (keys as :func:`measure_e2e`'s)."""
+    argv = [sys.executable, str(ECHO), f"--step-ns={step_ns}"]
+    return _measure(argv, "echo: ready", domain_id, step_ns, duration_s, ramp_duration_s)
+
+
+def _measure(
+    argv: list[str],
+    ready_line: str,
+    domain_id: int,
+    step_ns: int,
+    duration_s: float,
+    ramp_duration_s: float,
+) -> dict[str, Any]:
+    with node_process(argv, domain_id, "server") as server:
+        server.wait_for_line(ready_line, timeout=60)
         steady = _run_probe(domain_id, 100.0, duration_s, step_ns)
         latencies = np.asarray(steady["latencies_ms"])
         trials = []
@@ -92,7 +118,7 @@ def measure_e2e(
             if not ok:
                 break
             max_rate = result["achieved_rate_hz"]
-        predictor.stop()
+        server.stop()
     return {
         "e2e_p50_ms": float(np.percentile(latencies, 50)),
         "e2e_p99_ms": float(np.percentile(latencies, 99)),
@@ -101,5 +127,5 @@ def measure_e2e(
         "e2e_outputs": steady["received"],
         "max_rate_hz": float(max_rate),
         "rate_trials": trials,
-        "predictor_log_tail": predictor.output.splitlines()[-1:],
+        "log_tail": server.output.splitlines()[-1:],
     }

@@ -13,6 +13,10 @@ Prints one JSON object with, at least:
   receiving its predicted next pose back from the predictor node, at 100 Hz;
 - ``max_rate_hz``: the highest input rate at which every input got its prediction
   and the latency did not grow (no backlog), from a ramp (``_predict_e2e.py``);
+- ``echo_e2e_p50_ms``, ``echo_e2e_p99_ms``, ``echo_max_rate_hz``: the same against a
+  node that publishes each input straight back (``_predict_echo.py``), measured in
+  the same run: what rclpy and FastDDS cost any node here; ``e2e_p50_over_echo``,
+  ``e2e_p99_over_echo`` and ``max_rate_over_echo`` the predictor's over it;
 - the goals of issue #14 item 2 (core p99 < 0.5 ms, e2e p99 < 2 ms at 100 Hz,
   >= 2000 Hz) and whether each is met.
 
@@ -44,7 +48,7 @@ from nao_gpdm.parallel import prefer_one_blas_thread  # noqa: E402
 prefer_one_blas_thread()  # as the predictor node runs
 
 from _predict_core import measure_core, walk_model  # noqa: E402
-from _predict_e2e import measure_e2e  # noqa: E402
+from _predict_e2e import measure_e2e, measure_echo  # noqa: E402
 
 from nao_gpdm.model_io import save_model  # noqa: E402
 
@@ -67,7 +71,18 @@ def main() -> None:
             duration_s=3.0 if args.quick else 10.0,
             ramp_duration_s=1.0 if args.quick else 3.0,
         )
+    echo = measure_echo(
+        int(os.environ["ROS_DOMAIN_ID"]),
+        step_ns=int(1e9 / RATE_HZ),
+        duration_s=3.0 if args.quick else 10.0,
+        ramp_duration_s=1.0 if args.quick else 3.0,
+    )
     result = {**core, **e2e, "benchmark": "predict", "goals": GOALS}
+    for key in ("e2e_p50_ms", "e2e_p99_ms", "max_rate_hz", "rate_trials"):
+        result[f"echo_{key}"] = echo[key]
+    for key in ("e2e_p50_ms", "e2e_p99_ms"):
+        result[f"{key[:-3]}_over_echo"] = round(result[key] / echo[key], 2)
+    result["max_rate_over_echo"] = round(result["max_rate_hz"] / max(echo["max_rate_hz"], 1.0), 2)
     for key in ("goal_p99_ms", "goal_met"):
         result.pop(key, None)
     result["goals_met"] = {
