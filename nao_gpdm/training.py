@@ -132,7 +132,7 @@ class TrainingConfig:
     Measured with ``benchmarks/predict_quality.py --sim --n-outer 30`` on the ten
     recordings the project has, at 1-10 steps, the (recording, horizon) pairs where the
     predictions beat every simple predictor, the geometric-mean skill and the worst: the
-    defaults 38 of 40, 0.81, 1.06; the same GPDM without the correction 25 of 40, 0.93,
+    defaults 39 of 40, 0.81, 1.06; the same GPDM without the correction 25 of 40, 0.92,
     1.45; the previous defaults (kernel PCA, first order, floors, anneal) 18 of 40, 1.10,
     3.3, with the correction 36 of 40, 0.86; the paper's model 5 of 40, 2.15, 14.5. The
     mean rollout (``benchmarks/generate.py``) keeps the recorded cycle (period within 5 %,
