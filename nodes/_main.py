@@ -166,11 +166,16 @@ def run_node(
         if text:
             logger.error(text)
     except Exception as exc:
-        rule = next((rule for rule in exits if rule.matches(exc, phase)), None)
-        if rule is None:
-            raise
-        code, failure = rule.code, f"{rule.what}: {exc}"
-        logger.error(failure)
+        if not _shut_down_under_it(exc):
+            rule = next((rule for rule in exits if rule.matches(exc, phase)), None)
+            if rule is None:
+                raise
+            code, failure = rule.code, f"{rule.what}: {exc}"
+            logger.error(failure)
+        else:
+            code, text = interrupted
+            if text:
+                logger.error(text)
     finally:
         if node is not None:
             code, summary = finish(node, code, failure)
@@ -188,8 +193,20 @@ def run_node(
     return code
 
 
+def _shut_down_under_it(exc: BaseException) -> bool:
+    """SIGINT or SIGTERM shut the context down while a callback or the executor was using
+    it: rclpy then raises RCLError ("publisher's context is invalid", "failed to
+    initialize wait set") from the publish or the next wait, not
+    ExternalShutdownException. Seen in CI on the recorder, the predictor and the sims,
+    each ending a clean stop with a traceback and exit code 1."""
+    return isinstance(exc, RCLError) and not rclpy.ok()
+
+
 def _spin(executor: SingleThreadedExecutor) -> None:
     try:
         executor.spin()
     except (ExternalShutdownException, KeyboardInterrupt):
         pass  # the job's thread sees the shutdown too and ends the job
+    except RCLError as exc:
+        if not _shut_down_under_it(exc):
+            raise

@@ -1,0 +1,50 @@
+"""``nao_gpdm.nodes._main.run_node``: how a node process ends."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+
+from ros_helpers import next_domain_id
+
+from nao_gpdm.launch import ros_env
+
+# A node whose timer sees the context shut down under it, as rclpy's SIGINT handler does
+# while a callback runs: its next publish raises RCLError, not ExternalShutdownException.
+_SHUT_DOWN_MID_CALLBACK = textwrap.dedent(
+    """
+    import sys
+    import rclpy
+    from rclpy.node import Node
+    from std_msgs.msg import String
+    from nao_gpdm.nodes._main import run_node
+
+    class Racing(Node):
+        def __init__(self):
+            super().__init__("racing")
+            self.publisher = self.create_publisher(String, "/racing", 10)
+            self.create_timer(0.05, self.tick)
+
+        def tick(self):
+            rclpy.shutdown()  # what the signal handler does, between two statements here
+            self.publisher.publish(String(data="late"))
+
+        def summary(self):
+            return "racing: stopped"
+
+    sys.exit(run_node("racing", Racing, [], []))
+    """
+)
+
+
+def test_a_shutdown_under_a_running_callback_is_a_clean_stop() -> None:
+    done = subprocess.run(
+        [sys.executable, "-c", _SHUT_DOWN_MID_CALLBACK],
+        env=ros_env(next_domain_id()),
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == 0, done.stderr
+    assert "Traceback" not in done.stderr and "racing: stopped" in done.stderr + done.stdout
