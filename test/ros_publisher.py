@@ -121,6 +121,7 @@ def main(argv: list[str] | None = None) -> int:
     import rclpy
     from diagnostic_msgs.msg import KeyValue
     from rclpy.executors import ExternalShutdownException
+    from rclpy.impl.implementation_singleton import rclpy_implementation
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import JointState
     from std_msgs.msg import String
@@ -177,6 +178,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"DONE {seq}", flush=True)
         time.sleep(args.linger)  # let reliable retransmissions finish
     except (KeyboardInterrupt, ExternalShutdownException):
+        print(f"DONE {seq}", flush=True)
+    except rclpy_implementation.RCLError:
+        # SIGINT shut the context down between the loop's check and a publish: a stop
+        # (nao_gpdm.nodes._main treats the nodes' own the same way).
+        if rclpy.ok():
+            raise
         print(f"DONE {seq}", flush=True)
     finally:
         if log is not None:
