@@ -384,10 +384,11 @@ class GPDM(ParamsMixin):
         so a fit that wants the floor only creeps towards it; Wang's code optimises
         ln(1 / noise) and clips there. Measured on the shipped walk at I=50, L=10: the
         paper configuration's dynamics noise ended at 2.2e-6 (GPDM) / 1.5e-6 (B-GPDM)
-        and L 300 / 2,500 above Wang's, nearly all of it that noise; bounded, it reaches
-        the floor and L -81,674 / -143,102 against his -81,552 / -143,148. It gained
-        nothing in prediction or rollouts there, and fitted the hand wave worse at that
-        budget, so only the paper configuration uses it.
+        and L 300 / 2,500 above Wang's, nearly all of it that noise; bounded, L -81,678 /
+        -142,932 against his -81,552 / -143,148 (the B-GPDM's 0.15 % short is within its
+        fit-to-fit spread). It gained nothing in prediction or rollouts there, and
+        fitted the hand wave worse at that budget, so only the paper configuration
+        (:meth:`nao_gpdm.training.TrainingConfig.paper`) uses it.
     kappa : scale of the half-normal prior on each w_m.
     noise_floor : lower bound of both noise variances (of the default kernels) and of
         every predictive variance.
