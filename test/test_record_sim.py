@@ -87,8 +87,10 @@ def test_the_bag_holds_the_states_at_100_hz_and_the_commands_sent(wave) -> None:
     )
     stamps = np.array([m.stamp_ns for m in states]) / 1e9
     assert np.median(np.diff(stamps)) == pytest.approx(0.01, rel=0.05)
-    # From about the first command to the tail after the last one.
-    assert abs(record_sim.lead_in_s(bag)) < 1.0
+    # From about the first command to the tail after the last one: within 3 s, as DDS
+    # discovery here has taken over 3 s to match one of the recorder's two topics (seen
+    # in CI: a 2.4 s lead-in on an idle machine).
+    assert abs(record_sim.lead_in_s(bag)) < 3.0
     end = commands[-1].log_time_ns / 1e9 - stamps[0]
     assert stamps[-1] - stamps[0] == pytest.approx(end + record_sim.DEFAULT_TAIL_S, abs=0.3)
 
