@@ -165,21 +165,19 @@ class FastPosterior:
             identity = 1.0 / rec.noise
             e_inv = 1.0 / e  # the eigenvalues of K^-1
             D = identity - e_inv  # >= 0 up to round-off, since e >= beta3
-            scale = identity
         else:
             alpha = np.asarray(sparse.alpha, dtype=float)  # (M_Z, M): mean = k_Z^T alpha
             a, U = np.linalg.eigh(sparse.explained_matrix())
             identity = 0.0
             e_inv, D = a, -a
-            scale = float(np.max(np.abs(a)))
         order = np.argsort(-np.abs(D))
         D, U, e_inv = D[order], U[:, order], e_inv[order]
         self.identity = identity
         if sparse is None:
-            self.eig_rank = r = int(np.sum(D > eig_rtol * scale))
+            self.eig_rank = r = int(np.sum(D > eig_rtol * identity))
             # The identity part carries J^T J / beta3 exactly; what is dropped here is
             # the D-part's small corrections to it.
-            self.hess_rank = rh = min(r, int(np.sum(D > hess_rtol * scale)))
+            self.hess_rank = rh = min(r, int(np.sum(D > hess_rtol * identity)))
         else:
             # M x M: every direction, for values and the Hessian alike. With no identity
             # part, A's largest eigenvalues are K_ZZ's near-null (jitter) directions,
