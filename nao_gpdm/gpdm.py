@@ -302,9 +302,10 @@ class LogNoiseCoordinates:
     def __init__(self, objective: GPDMObjective, size: int):
         self.objective = objective
         self.at, self.floors = objective.noise_entries()
+        self.lows = np.log(self.floors * (1.0 + 1e-6))
         self.bounds: list[tuple[float | None, float | None]] = [(None, None)] * size
-        for i, floor in zip(self.at, self.floors):
-            self.bounds[i] = (float(np.log(floor * (1.0 + 1e-6))), None)
+        for i, low in zip(self.at, self.lows):
+            self.bounds[i] = (float(low), None)
 
     def to_log_noise(self, vector: np.ndarray) -> np.ndarray:
         w = np.array(vector, dtype=float)
@@ -337,8 +338,7 @@ def _bounded_noise_round(
     packed vector, L and dL/dvector in the objective's own coordinates."""
     coordinates = LogNoiseCoordinates(objective, len(vector))
     start = coordinates.to_log_noise(vector)
-    lows = np.array([coordinates.bounds[i][0] for i in coordinates.at], dtype=float)
-    start[coordinates.at] = np.maximum(start[coordinates.at], lows)
+    start[coordinates.at] = np.maximum(start[coordinates.at], coordinates.lows)
     result = minimize(
         coordinates,
         start,
