@@ -154,28 +154,23 @@ def run_node(
         node = make_node()
         phase = Phase.RUNNING
         if job is None:
-            rclpy.spin(node)
+            _shutdown_as_interrupt(rclpy.spin, node)
         else:
             executor = SingleThreadedExecutor()
             executor.add_node(node)
             spinner = threading.Thread(target=_spin, args=(executor,), daemon=True)
             spinner.start()
-            job(node)
+            _shutdown_as_interrupt(job, node)
     except (KeyboardInterrupt, ExternalShutdownException):
         code, text = interrupted
         if text:
             logger.error(text)
     except Exception as exc:
-        if not _shut_down_under_it(exc):
-            rule = next((rule for rule in exits if rule.matches(exc, phase)), None)
-            if rule is None:
-                raise
-            code, failure = rule.code, f"{rule.what}: {exc}"
-            logger.error(failure)
-        else:
-            code, text = interrupted
-            if text:
-                logger.error(text)
+        rule = next((rule for rule in exits if rule.matches(exc, phase)), None)
+        if rule is None:
+            raise
+        code, failure = rule.code, f"{rule.what}: {exc}"
+        logger.error(failure)
     finally:
         if node is not None:
             code, summary = finish(node, code, failure)
@@ -193,20 +188,25 @@ def run_node(
     return code
 
 
-def _shut_down_under_it(exc: BaseException) -> bool:
-    """SIGINT or SIGTERM shut the context down while a callback or the executor was using
+def _shutdown_as_interrupt(call: Callable[..., object], *args: Any) -> None:
+    """``call(*args)``, with an RCLError raised once the context is shut down turned into
+    the ExternalShutdownException it stands for.
+
+    SIGINT or SIGTERM shut the context down while a callback or the executor was using
     it: rclpy then raises RCLError ("publisher's context is invalid", "failed to
-    initialize wait set") from the publish or the next wait, not
-    ExternalShutdownException. Seen in CI on the recorder, the predictor and the sims,
-    each ending a clean stop with a traceback and exit code 1."""
-    return isinstance(exc, RCLError) and not rclpy.ok()
+    initialize wait set") from the publish or the next wait. Seen in CI on the recorder,
+    the predictor and the sims, each ending a clean stop with a traceback and exit 1.
+    """
+    try:
+        call(*args)
+    except RCLError as exc:
+        if rclpy.ok():
+            raise
+        raise ExternalShutdownException() from exc
 
 
 def _spin(executor: SingleThreadedExecutor) -> None:
     try:
-        executor.spin()
+        _shutdown_as_interrupt(executor.spin)
     except (ExternalShutdownException, KeyboardInterrupt):
         pass  # the job's thread sees the shutdown too and ends the job
-    except RCLError as exc:
-        if not _shut_down_under_it(exc):
-            raise
