@@ -219,7 +219,9 @@ def shipped_bags(args: argparse.Namespace) -> dict[str, Any]:
 
     tolerances = [float(t) for t in args.tolerances.split(",")]
     runs = []
-    for config_name, config in (("default", TrainingConfig()), ("paper", TrainingConfig.paper())):
+    # one start each: the stop measured is that of one fit
+    paper = TrainingConfig.paper(n_restarts=0)
+    for config_name, config in (("default", TrainingConfig()), ("paper", paper)):
         for bag in BAG_NAMES:
             case = bag_case(bag, config)
             sequences, names = case.data.sequences, case.data.joint_names

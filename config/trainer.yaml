@@ -38,6 +38,9 @@ trainer:
     n_inner: 10
     optimizer: L-BFGS-B
     seed: 0
+    # More fits from the initial latent perturbed (seeded by seed), the lowest objective
+    # kept; 0: one fit (the paper configuration uses 2).
+    n_restarts: 0
     # exact (METHOD.md section 3) | sparse: both GPs through inducing_points inducing
     # inputs, O(N M^2) per evaluation instead of O(N^3), for long recordings.
     approximation: exact

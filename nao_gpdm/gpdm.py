@@ -17,10 +17,11 @@ and :meth:`GPDM.fit`.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import logging
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Executor, ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -67,6 +68,9 @@ DYNAMICS_ORDERS = (1, 2)
 DYNAMICS_SCHEDULES = ("free", "fixed", "anneal")
 #: ``GPDM(threads=...)``: the objective's two GP terms in one thread or in two.
 THREADS = (1, 2)
+#: ``GPDM(n_restarts=...)``: each restart starts from the initial latent plus Gaussian
+#: noise of this many of its standard deviations per dimension (the whitened latent's 0.1).
+RESTART_SCALE = 0.1
 #: The dynamics kernel's hyper-parameters that ``"fixed"`` and ``"anneal"`` hold (unless a
 #: ``dynamics_kernel`` is given): the fixed values we take from Wang, Fleet & Hertzmann
 #: (2008), 0.009, 0.2, 0.001, 1e6 for an RBF variance, an *inverse squared* width, a
@@ -362,6 +366,9 @@ class FitRecord:
     #: the convergence stop ended the fit before I outer iterations (``objective_tol``,
     #: ``gradient_tol``); the outer iterations run are ``len(objective_history)``
     converged: bool = False
+    #: the final L of every start, the initial latent's first (``n_restarts``); the fit
+    #: kept is the lowest's; empty in model files written before restarts existed
+    start_objectives: tuple[float, ...] = ()
 
 
 class GPDM(ParamsMixin):
@@ -433,6 +440,17 @@ class GPDM(ParamsMixin):
         an evaluation at 0.35-0.6x (``blas_threads_speedup``). Where one fit already
         runs per core (the process pool of :func:`nao_gpdm.parallel.run_tasks`), 1
         keeps to one thread per core.
+    n_restarts : how many more fits start from the initial latent perturbed by
+        :data:`RESTART_SCALE` of its standard deviation per dimension (seeded by
+        ``seed``); the fit with the lowest final L is kept (scikit-learn's
+        ``GaussianProcessRegressor(n_restarts_optimizer=...)``, with the latent as what
+        is perturbed). 0 (the default): one fit from the initial latent. Measured on the
+        shipped walk's 500 frames with the paper configuration (I=50, L=10, bounded
+        L-BFGS-B) against Wang's code's L on them (-81,552 GPDM, -143,148 B-GPDM): the
+        initial latent's fit -81,678 / -142,932, six perturbed starts each -81,573 to
+        -81,669 / -143,256 to -143,742, so the best of three reaches Wang's in both
+        (the B-GPDM's first start alone does not), at three times the fit's cost. The
+        paper configuration (:meth:`nao_gpdm.training.TrainingConfig.paper`) uses 2.
     objective_tol, gradient_tol : the convergence stop, off (None) by default, so a
         fit runs all I outer iterations unless asked. After an outer iteration the fit
         stops when ``|L_prev - L| <= objective_tol * max(|L|, 1)`` (the relative change
@@ -466,7 +484,8 @@ class GPDM(ParamsMixin):
         exact one, up to the jitter (:data:`~nao_gpdm.posterior.INDUCING_JITTER`).
     inducing_points : M, the inducing inputs of each GP (``approximation="sparse"``;
         at most the frames, resp. the dynamics pairs).
-    seed : seeds the reduction where it is random (auto-encoder); the rest is deterministic.
+    seed : seeds the reduction where it is random (auto-encoder) and the restarts' perturbations;
+        the rest is deterministic.
     callback : called with a :class:`FitProgress` after each outer iteration.
     reconstruction_kernel, dynamics_kernel : the kernels' starting hyper-parameters, as
         kernel objects (GPflow's ``GPLVM(kernel=...)``); None for the defaults of
@@ -520,6 +539,7 @@ class GPDM(ParamsMixin):
         gradient_tol: float | None = None,
         approximation: str = "exact",
         inducing_points: int = 100,
+        n_restarts: int = 0,
     ):
         self.n_components = n_components
         self.reduction = reduction
@@ -542,6 +562,7 @@ class GPDM(ParamsMixin):
         self.gradient_tol = gradient_tol
         self.approximation = approximation
         self.inducing_points = inducing_points
+        self.n_restarts = n_restarts
 
     # -- fitted state ---------------------------------------------------------------------
     # Views of posterior_, so the fitted state has one home (AttributeError before fit).
@@ -629,6 +650,7 @@ class GPDM(ParamsMixin):
             )
         check_choice("approximation", self.approximation, APPROXIMATIONS)
         check_int("inducing_points", self.inducing_points, minimum=1)
+        check_int("n_restarts", self.n_restarts, minimum=0)
         if self.threads not in THREADS or isinstance(self.threads, bool):
             raise ValueError(f"threads must be one of {THREADS}, got {self.threads!r}")
         for name in ("objective_tol", "gradient_tol"):
@@ -743,36 +765,31 @@ class GPDM(ParamsMixin):
                 )
             self.reduction_ = None
         dynamics_weight = n_joints / self.n_components if self.balanced else 1.0
-        reconstruction_kernel, dynamics_kernel = self._initial_kernels()
-        own_fixed = dynamics_kernel.fixed
-        held = self._held_iterations()
-        if held > 0:
-            dynamics_kernel = self._with_fixed(dynamics_kernel, DynamicsKernel.names)
-        objective = self._objective(
-            centred,
-            sequence_lengths,
-            reconstruction_kernel,
-            dynamics_kernel,
-            dynamics_weight,
-            self.dynamics_order,
-            self.joint_noise_floor,
-            self._inducing(latent, sequence_lengths),
-        )
+        starts = [latent, *self._perturbed(latent)]
         start = time.perf_counter()
-        if self.threads == 1:
-            vector, history, converged = self._optimise(objective, latent, held, own_fixed, start)
-        else:
-            from nao_gpdm.parallel import one_blas_thread
-
-            # The two terms are the threads; BLAS threads on top would only spin against them.
-            with one_blas_thread(), ThreadPoolExecutor(1, "gpdm-dynamics") as executor:
-                objective.executor = executor
-                try:
-                    vector, history, converged = self._optimise(
-                        objective, latent, held, own_fixed, start
-                    )
-                finally:
-                    objective.executor = None
+        with self._dynamics_thread() as executor:
+            fits = [
+                self._fit_from(
+                    start_latent,
+                    centred,
+                    sequence_lengths,
+                    dynamics_weight,
+                    start,
+                    index,
+                    len(starts),
+                    executor,
+                )
+                for index, start_latent in enumerate(starts)
+            ]
+        final = [value for _objective, _vector, _history, _converged, value in fits]
+        objective, vector, history, converged, _value = fits[int(np.argmin(final))]
+        if len(starts) > 1:
+            log.info(
+                "GPDM kept start %d of %d: final objectives %s",
+                int(np.argmin(final)) + 1,
+                len(starts),
+                ", ".join(f"{value:.6g}" for value in final),
+            )
 
         posterior = GPDMPosterior.from_fit(
             latent=objective.unpack(vector),
@@ -788,13 +805,71 @@ class GPDM(ParamsMixin):
         )
         record = FitRecord(
             objective_history=np.array(history),
-            n_evaluations=objective.evaluations,
+            n_evaluations=sum(fit[0].evaluations for fit in fits),
             fit_time_s=time.perf_counter() - start,
             optimizer=self.optimizer,
             converged=converged,
+            start_objectives=tuple(final),
         )
         self._set_fitted(posterior, joint_names, dynamics_weight, record, self.reduction_)
         return self
+
+    @contextlib.contextmanager
+    def _dynamics_thread(self) -> Iterator[ThreadPoolExecutor | None]:
+        """The thread that evaluates the dynamics term (``threads=2``), or None."""
+        if self.threads == 1:
+            yield None
+            return
+        from nao_gpdm.parallel import one_blas_thread
+
+        # The two terms are the threads; BLAS threads on top would only spin against them.
+        with one_blas_thread(), ThreadPoolExecutor(1, "gpdm-dynamics") as executor:
+            yield executor
+
+    def _perturbed(self, latent: np.ndarray) -> list[np.ndarray]:
+        """The restarts' starting latents (``n_restarts``): ``latent`` plus seeded noise."""
+        rng = np.random.default_rng(self.seed)
+        scale = RESTART_SCALE * latent.std(axis=0)
+        return [latent + scale * rng.standard_normal(latent.shape) for _ in range(self.n_restarts)]
+
+    def _fit_from(
+        self,
+        latent: np.ndarray,
+        centred: np.ndarray,
+        sequence_lengths: np.ndarray,
+        dynamics_weight: float,
+        start: float,
+        index: int,
+        n_starts: int,
+        executor: ThreadPoolExecutor | None = None,
+    ) -> tuple[GPDMObjective, np.ndarray, list[float], bool, float]:
+        """One start of the fit (Algorithm 3 from ``latent``, fresh kernels): the objective
+        as it ended, its packed vector, L after each outer iteration, whether the
+        convergence stop ended it, and its final L."""
+        reconstruction_kernel, dynamics_kernel = self._initial_kernels()
+        own_fixed = dynamics_kernel.fixed
+        held = self._held_iterations()
+        if held > 0:
+            dynamics_kernel = self._with_fixed(dynamics_kernel, DynamicsKernel.names)
+        objective = self._objective(
+            centred,
+            sequence_lengths,
+            reconstruction_kernel,
+            dynamics_kernel,
+            dynamics_weight,
+            self.dynamics_order,
+            self.joint_noise_floor,
+            self._inducing(latent, sequence_lengths),
+        )
+        objective.executor = executor
+        try:
+            vector, history, converged = self._optimise(
+                objective, latent, held, own_fixed, start, index, n_starts
+            )
+        finally:
+            objective.executor = None
+        final = history[-1] if history else objective(vector)[0]
+        return objective, vector, history, converged, float(final)
 
     def _inducing(
         self, latent: np.ndarray, sequence_lengths: np.ndarray
@@ -862,9 +937,13 @@ class GPDM(ParamsMixin):
         held: int,
         own_fixed: tuple[str, ...],
         start: float,
+        index: int = 0,
+        n_starts: int = 1,
     ) -> tuple[np.ndarray, list[float], bool]:
         """Algorithm 3's outer loop from ``latent``: the final packed vector, L after each
-        outer iteration and whether the convergence stop ended it."""
+        outer iteration and whether the convergence stop ended it. ``index`` of
+        ``n_starts``: which start this is (the progress counts the outer iterations of
+        all starts)."""
         vector = objective.pack(latent)
         history: list[float] = []
         # Before the dynamics are freed (anneal), and on the iteration that frees them,
@@ -895,7 +974,8 @@ class GPDM(ParamsMixin):
             history.append(value)
             elapsed = time.perf_counter() - start
             log.info(
-                "GPDM iteration %d/%d: objective %.6g, %d evaluations, %.2f s",
+                "GPDM %siteration %d/%d: objective %.6g, %d evaluations, %.2f s",
+                f"start {index + 1}/{n_starts}, " if n_starts > 1 else "",
                 iteration,
                 self.n_outer,
                 value,
@@ -904,7 +984,13 @@ class GPDM(ParamsMixin):
             )
             if self.callback is not None:
                 self.callback(
-                    FitProgress(iteration, self.n_outer, value, elapsed, objective.evaluations)
+                    FitProgress(
+                        index * self.n_outer + iteration,
+                        n_starts * self.n_outer,
+                        value,
+                        elapsed,
+                        objective.evaluations,
+                    )
                 )
             if iteration >= first_stop and iteration < self.n_outer:
                 if self._converged(history[-2], value, gradient):

@@ -68,6 +68,7 @@ def _model_params(model: GPDM) -> dict[str, Any]:
         "objective_tol": model.objective_tol,
         "approximation": str(model.approximation),
         "inducing_points": int(model.inducing_points),
+        "n_restarts": int(model.n_restarts),
         "gradient_tol": model.gradient_tol,
         "joint_noise_floor": None
         if model.joint_noise_floor is None
@@ -138,6 +139,7 @@ def save_model(
             "evaluations": int(model.n_evaluations_),
             "fit_time_s": float(model.fit_time_s_),
             "converged": bool(model.converged_),
+            "start_objectives": [float(v) for v in model.fit_record_.start_objectives],
             "objective_history": [float(v) for v in model.objective_history_],
         },
         "reduction": reduction_state,
@@ -284,6 +286,7 @@ def _build(header: dict[str, Any], arrays: dict[str, np.ndarray]) -> GPDM:
         fit_time_s=float(training["fit_time_s"]),
         optimizer=training["optimizer"],
         converged=bool(training.get("converged", False)),
+        start_objectives=tuple(float(v) for v in training.get("start_objectives", ())),
     )
     reduction = None
     if header.get("reduction") is not None:

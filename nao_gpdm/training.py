@@ -85,6 +85,7 @@ PAPER_FIELDS: Mapping[str, Any] = MappingProxyType(
         "joint_noise_floor": None,
         "correction": "none",
         "optimizer": "L-BFGS-B-bounded",
+        "n_restarts": 2,
     }
 )
 
@@ -110,10 +111,12 @@ class TrainingConfig:
     The defaults are the paper's model (B-GPDM, 3-D, I=50, L=10) with the product's
     departures, each measured (:data:`PAPER_FIELDS` are the paper's values,
     :meth:`paper` its configuration; it fits with ``optimizer="L-BFGS-B-bounded"``, the
-    noise variances as logarithms bounded at their floor, with which the paper's model
-    reaches the L of Wang's own code on the shipped walk; the product's fits keep plain
-    L-BFGS-B, which fitted the hand wave better at the same budget and gained nothing in
-    prediction; the study runs :class:`~nao_gpdm.gpdm.GPDM`'s defaults, the paper's model
+    noise variances as logarithms bounded at their floor, and from three starts
+    (``n_restarts=2``, the lowest L kept), with which the paper's model reaches the L of
+    Wang's own code on the shipped walk; the product's fits keep plain L-BFGS-B, which
+    fitted the hand wave better at the same budget and gained nothing in prediction, and
+    one start (a lower L is not a better rollout: :class:`~nao_gpdm.gpdm.GPDM`'s
+    ``dynamics_schedule``); the study runs :class:`~nao_gpdm.gpdm.GPDM`'s defaults, the paper's model
     with plain L-BFGS-B):
 
     - ``reduction="pca"`` of the unscaled centred angles (``standardize=False``; Wang's
@@ -162,6 +165,7 @@ class TrainingConfig:
     n_inner: int = 10
     optimizer: str = "L-BFGS-B"
     seed: int = 0
+    n_restarts: int = 0
     approximation: str = "exact"
     inducing_points: int = 100
     correction: str = "stacked"
@@ -200,6 +204,7 @@ class TrainingConfig:
             ("n_outer", 1),
             ("n_inner", 0),
             ("seed", 0),
+            ("n_restarts", 0),
             ("inducing_points", 1),
         ):
             set_(name, check_int(name, getattr(self, name), minimum, error=TrainingConfigError))
@@ -279,6 +284,7 @@ class TrainingConfig:
             n_inner=self.n_inner,
             optimizer=self.optimizer,
             seed=self.seed,
+            n_restarts=self.n_restarts,
             callback=callback,
             approximation=self.approximation,
             inducing_points=self.inducing_points,

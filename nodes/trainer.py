@@ -34,7 +34,9 @@ same without ROS). A job, not a server: it loads, fits, writes the model file an
 - ``n_outer`` (int, default 50) and ``n_inner`` (int, default 10): Algorithm 3's I and L.
 - ``optimizer`` (string, default ``L-BFGS-B``; or ``L-BFGS-B-bounded`` (the noise
   variances as bounded logarithms, the paper configuration's), ``CG``, ``BFGS``).
-- ``seed`` (int, default 0): seeds the reduction where it is random.
+- ``seed`` (int, default 0): seeds the reduction where it is random, and the restarts.
+- ``n_restarts`` (int, default 0): more fits from the initial latent perturbed, the
+  lowest objective kept (``nao_gpdm.gpdm.GPDM``; the paper configuration uses 2).
 - ``approximation`` (string, default ``exact``): ``exact`` GPs (METHOD.md §3) or
   ``sparse``, both GPs through ``inducing_points`` inducing inputs (O(N M^2), for long
   recordings; ``nao_gpdm.sparse``).
@@ -167,7 +169,12 @@ class TrainerNode(Node):
         declare("n_outer", 50, d(description="outer iterations I"))
         declare("n_inner", 10, d(description="optimiser steps per outer iteration L"))
         declare("optimizer", "L-BFGS-B", d(description="L-BFGS-B | L-BFGS-B-bounded | CG | BFGS"))
-        declare("seed", 0, d(description="seed of random reductions"))
+        declare("seed", 0, d(description="seed of random reductions and of the restarts"))
+        declare(
+            "n_restarts",
+            TrainingConfig.n_restarts,
+            d(description="more fits from the perturbed initial latent; the lowest L is kept"),
+        )
         declare(
             "approximation",
             TrainingConfig.approximation,
@@ -240,6 +247,7 @@ class TrainerNode(Node):
             n_inner=value("n_inner"),
             optimizer=value("optimizer"),
             seed=value("seed"),
+            n_restarts=value("n_restarts"),
             approximation=value("approximation"),
             inducing_points=value("inducing_points"),
             correction=value("correction"),

@@ -47,7 +47,7 @@ def walk(shared_data: Path) -> TrainingData:
     # rollout on this walk keeps the cycle (period ratio 0.996, amplitude 0.961), which is
     # what generate mode is tested with here.
     config = replace(
-        TrainingConfig.paper(optimizer="L-BFGS-B"),
+        TrainingConfig.paper(optimizer="L-BFGS-B", n_restarts=0),
         rate_hz=RATE_HZ,
         joint_names=(),
         n_frames=TRAIN_FRAMES,

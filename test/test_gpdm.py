@@ -512,3 +512,37 @@ def test_the_bounded_optimizer_respects_the_floor_and_fits_at_least_as_well():
     history = bounded.objective_history_
     assert np.all(np.diff(history) <= 1e-9 * np.abs(history[1:]))
     assert history[-1] <= fits["L-BFGS-B"].objective_history_[-1] + 1e-9 * abs(history[-1])
+
+
+def test_restarts_keep_the_lowest_of_the_fits_from_each_perturbed_start():
+    poses = _toy_poses(60)
+    params = {"reduction": "pca", "n_outer": 4, "n_inner": 5, "seed": 3, "threads": 1}
+    seen = []
+    model = GPDM(**params, n_restarts=2, callback=seen.append).fit(poses)
+    # The starts, rebuilt outside the estimator: the initial latent, then two perturbed
+    # copies of it from one generator seeded by ``seed``.
+    initial = GPDM(**params).initial_latent([poses])
+    rng = np.random.default_rng(3)
+    scale = 0.1 * initial.std(axis=0)
+    starts = [initial] + [initial + scale * rng.standard_normal(initial.shape) for _ in range(2)]
+    alone = [GPDM(**params).fit(poses, initial_latent=start) for start in starts]
+    finals = [fit.objective_history_[-1] for fit in alone]
+    np.testing.assert_allclose(model.fit_record_.start_objectives, finals, rtol=1e-12)
+    assert len(set(finals)) == 3  # the perturbations lead to different optima
+    best = alone[int(np.argmin(finals))]
+    np.testing.assert_array_equal(model.latent_, best.latent_)
+    np.testing.assert_array_equal(model.objective_history_, best.objective_history_)
+    assert model.objective() == pytest.approx(min(finals), rel=1e-9)
+    assert model.n_evaluations_ == sum(fit.n_evaluations_ for fit in alone)
+    assert [p.iteration for p in seen] == list(range(1, 13))
+    assert {p.n_iterations for p in seen} == {12}
+    # No restarts: one start, the same fit as before restarts existed.
+    plain = GPDM(**params).fit(poses)
+    assert plain.fit_record_.start_objectives == (plain.objective_history_[-1],)
+    np.testing.assert_array_equal(plain.latent_, alone[0].latent_)
+
+
+@pytest.mark.parametrize("bad", [-1, 1.5, "2", True])
+def test_a_bad_restart_count_is_refused(bad):
+    with pytest.raises(ValueError, match="n_restarts"):
+        GPDM(reduction="pca", n_restarts=bad).fit(_toy_poses(30))

@@ -48,6 +48,16 @@ def test_round_trip_gives_identical_predictions(model, tmp_path):
         assert all(archive[k].dtype != object for k in archive.files)
 
 
+def test_a_restarted_fit_keeps_its_starts_objectives(model, tmp_path):
+    _fitted, poses = model
+    restarted = GPDM(reduction="pca", n_outer=2, n_inner=3, n_restarts=1).fit(poses)
+    loaded = load_model(save_model(restarted, tmp_path / "restarted.npz"))
+    assert loaded.n_restarts == 1
+    starts = loaded.fit_record_.start_objectives
+    assert len(starts) == 2 and starts == restarted.fit_record_.start_objectives
+    assert min(starts) == loaded.objective_history_[-1]
+
+
 def _rewrite(src, dst, edit):
     with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
         for item in zin.infolist():
@@ -143,13 +153,21 @@ def test_a_file_of_the_previous_layout_loads(tmp_path, tiny_model_path):
         members = {name: archive[name] for name in archive.files if name != "header_sha256"}
     header = json.loads(members["header"].tobytes().decode("utf-8"))
     header["format_version"] = 1
-    for key in ("dynamics_order", "joint_noise_floor", "reconstruction_kernel", "dynamics_kernel"):
+    for key in (
+        "dynamics_order",
+        "joint_noise_floor",
+        "reconstruction_kernel",
+        "dynamics_kernel",
+        "n_restarts",
+    ):
         del header["params"][key]
+    del header["training"]["start_objectives"]
     members["header"] = np.frombuffer(json.dumps(header).encode("utf-8"), dtype=np.uint8)
     old = tmp_path / "old.npz"
     np.savez(old, **members)
     loaded, current = load_model(old), load_model(tiny_model_path)
     assert loaded.dynamics_order == 1
+    assert (loaded.n_restarts, loaded.fit_record_.start_objectives) == (0, ())
     poses = current.reconstruct()[:30]
     np.testing.assert_array_equal(loaded.predict_ahead(poses, 2), current.predict_ahead(poses, 2))
 

@@ -135,8 +135,10 @@ def test_defaults_are_the_papers_setup_with_the_products_departures():
         dynamics_schedule="free",
         correction="none",
         optimizer="L-BFGS-B-bounded",
+        n_restarts=2,
     )
     assert (config.optimizer, paper.optimizer) == ("L-BFGS-B", "L-BFGS-B-bounded")
+    assert (config.n_restarts, paper.n_restarts) == (0, 2)
     assert (config.n_components, config.balanced) == (3, True)
     assert (config.topic, config.rate_hz) == ("/joint_states", 100.0)
     model = TrainingConfig(n_outer=7, n_inner=4, balanced=False, seed=3).make_model()
@@ -158,6 +160,8 @@ def test_defaults_are_the_papers_setup_with_the_products_departures():
         ("n_inner", -1, ">= 0"),
         ("n_components", 0, ">= 1"),
         ("seed", -2, ">= 0"),
+        ("n_restarts", -1, ">= 0"),
+        ("n_restarts", 1.0, "integer"),
         ("balanced", "yes", "true"),
         ("optimizer", "SGD", "L-BFGS-B"),
         ("reduction", "umap", "rbf_ht_a"),
@@ -628,6 +632,8 @@ def test_the_command_lines_floors_and_the_papers_model():
     mixed = config("--paper", "--dynamics-order", "2", "--correction", "stacked")
     assert mixed == TrainingConfig.paper(dynamics_order=2, correction="stacked")
     assert config("--dynamics-schedule", "free").dynamics_schedule == "free"
+    assert config("--restarts", "3").n_restarts == 3
+    assert config("--paper", "--restarts", "0") == TrainingConfig.paper(n_restarts=0)
     floors = config("--kernel-param", "standardize=0.01", "--joint-noise-floor", "0.01")
     assert (dict(floors.reduction_params), floors.joint_noise_floor) == (
         {"standardize": 0.01},

@@ -32,6 +32,7 @@ OPTION_FOR_FIELD = {
     "n_inner": "--inner",
     "optimizer": "--optimizer",
     "seed": "--seed",
+    "n_restarts": "--restarts",
     "approximation": "--approximation",
     "inducing_points": "--inducing-points",
     "correction": "--correction",
@@ -134,6 +135,16 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
         f"{PAPER_FIELDS['optimizer']}: the noise variances bounded at their floor)",
     )
     group.add_argument(
+        "--restarts",
+        dest="n_restarts",
+        type=int,
+        default=None,
+        metavar="N",
+        help="N more fits from the initial latent perturbed (seeded by --seed), the lowest "
+        f"objective kept (default: {TrainingConfig.n_restarts}, with --paper "
+        f"{PAPER_FIELDS['n_restarts']})",
+    )
+    group.add_argument(
         "--approximation",
         choices=APPROXIMATIONS,
         default=TrainingConfig.approximation,
@@ -231,6 +242,7 @@ def config_from_args(args: argparse.Namespace, joint_names: tuple[str, ...] | No
             n_inner=args.inner,
             optimizer=chosen("optimizer"),
             seed=args.seed,
+            n_restarts=chosen("n_restarts"),
             approximation=args.approximation,
             inducing_points=args.inducing_points,
             correction=chosen("correction"),
