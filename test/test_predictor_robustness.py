@@ -150,14 +150,21 @@ def test_predictions_resume_after_a_jump_a_zero_stamp_and_garbage_under_sim_time
             last_d_sim = sim
             stamped = set(sent["stamped"])
 
-            def predicted() -> set[int]:
-                return {_ns(m.header.stamp) - STEP_NS for m in probe.get(COMMAND)}
+            def predicted() -> list[int]:
+                return [_ns(m.header.stamp) - STEP_NS for m in probe.get(COMMAND)]
 
-            probe.wait_for("every stamped prediction", lambda: stamped <= predicted())
-            probe.wait_for("the unstamped predictions", lambda: len(predicted() - stamped) >= 15)
+            def unstamped_predictions() -> list[int]:
+                return sorted(i for i in predicted() if i not in stamped)
+
+            probe.wait_for("every stamped prediction", lambda: stamped <= set(predicted()))
+            # Unstamped messages are timed on arrival by the node's sim clock, which lags
+            # the probe's under load: two can arrive within one tick, and the second is
+            # then dropped as a duplicate stamp (counted; measured under load: 0-5 of
+            # the 20). So at least 10 answered, not all.
+            probe.wait_for("the unstamped predictions", lambda: len(unstamped_predictions()) >= 10)
             # Those answered before the sim clock moves on again (settled() below steps
             # it): a message still queued then is timed later, rightly.
-            before_settling = predicted()
+            unstamped = unstamped_predictions()
 
             def settled() -> dict[str, str] | None:
                 step(None, None)  # diagnostics run on the sim clock: keep it going
@@ -179,9 +186,10 @@ def test_predictions_resume_after_a_jump_a_zero_stamp_and_garbage_under_sim_time
     # Every valid stamped message was predicted, but the one that started the jump.
     assert set(sent["stamped"]) <= inputs
     assert not set(sent["held"]) & inputs
-    # The unstamped ones: timed on arrival, which is the sim clock (ROS time of the node).
-    unstamped = sorted(i for i in before_settling if i not in set(sent["stamped"]))
+    # The unstamped ones: timed on arrival, which is the sim clock (ROS time of the node),
+    # each time once (a second message on the same tick is dropped, not answered twice).
     assert len(unstamped) >= 10, (unstamped, diagnostics)
+    assert len(set(unstamped)) == len(unstamped), unstamped
     # The node reads the sim clock from /clock, which lags under load: within a second
     # of phase D's sim times is the sim clock (the wall clock is ~1.7e18 ns, the jumped
     # stamps 100 s back).
