@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import os
 import signal
+import sys
 import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -49,6 +50,12 @@ EXIT_NOINPUT = os.EX_NOINPUT  # 66: a missing or unreadable input (bag, model fi
 EXIT_CANTCREAT = os.EX_CANTCREAT  # 73: an output that cannot be created
 EXIT_IOERR = os.EX_IOERR  # 74: writing the output failed
 EXIT_INTERRUPTED = 128 + signal.SIGINT  # 130: what a shell reports for a job ended by Ctrl-C
+
+#: Seconds rclpy and the middleware get to tear the node down (executor, node, context)
+#: once its outputs are written; then the process ends with its code all the same. A
+#: predictor under sim time once hung there in CI past the test's 15 s, inside
+#: rclpy / FastDDS, after a clean stop.
+TEARDOWN_GRACE_S = 10.0
 
 # What rclpy.init raises when rcl cannot parse --ros-args (a missing or malformed
 # --params-file ends up here).
@@ -150,6 +157,7 @@ def run_node(
     spinner: threading.Thread | None = None
     phase = Phase.STARTING
     code, failure, summary = EXIT_OK, "", ""
+    crashed = False
     try:
         node = make_node()
         phase = Phase.RUNNING
@@ -168,12 +176,21 @@ def run_node(
     except Exception as exc:
         rule = next((rule for rule in exits if rule.matches(exc, phase)), None)
         if rule is None:
+            crashed = True
             raise
         code, failure = rule.code, f"{rule.what}: {exc}"
         logger.error(failure)
     finally:
         if node is not None:
             code, summary = finish(node, code, failure)
+        # The outputs are safe now: whatever rclpy does from here, the process ends (1
+        # after a bug's traceback, as Python would exit).
+        unlogged = [summary] if summary else []
+        watchdog = threading.Timer(
+            TEARDOWN_GRACE_S, _end_process, args=(name, 1 if crashed else code, unlogged)
+        )
+        watchdog.daemon = True
+        watchdog.start()
         if executor is not None:
             executor.shutdown(timeout_sec=1.0)
         if spinner is not None:
@@ -182,10 +199,25 @@ def run_node(
             node.destroy_node()
         if summary:
             (logger.error if code else logger.info)(summary)
+            unlogged.clear()
         rclpy.try_shutdown()
+        watchdog.cancel()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     return code
+
+
+def _end_process(name: str, code: int, unlogged: list[str]) -> None:
+    """What the teardown watchdog does: say why (and the summary, if not logged yet) on
+    stderr, not through rclpy's logger, then end the process with ``code`` at once."""
+    for line in unlogged:
+        print(f"[{name}] {line}", file=sys.stderr)
+    print(
+        f"[{name}] rclpy did not tear the node down within {TEARDOWN_GRACE_S:g} s; exiting",
+        file=sys.stderr,
+        flush=True,
+    )
+    os._exit(code)
 
 
 def _shutdown_as_interrupt(call: Callable[..., object], *args: Any) -> None:
