@@ -10,7 +10,8 @@ trainer:
     output: models/walk_forward.npz
     topic: /joint_states
     # Resampling rate (Hz) = the model's time step; the predictor reads it from the model.
-    rate_hz: 100.0
+    # 0.0: the rate the first bag was recorded at.
+    rate_hz: 0.0
     # Frames start_frame .. start_frame + n_frames of each bag are fitted (the paper:
     # the first 500); the rest is held out and scored in the report.
     start_frame: 0

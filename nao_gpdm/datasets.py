@@ -10,10 +10,12 @@ same frames everywhere::
 Inputs:
 
 * a rosbag2 directory or ``.mcap`` file: its JointState topic (``topic``), each
-  gap-free run of good messages resampled to ``rate_hz``
+  gap-free run of good messages resampled to ``rate_hz`` (0: the rate it was recorded
+  at, :func:`nao_gpdm.bag.dataset.recorded_rate_hz`)
   (:func:`nao_gpdm.bag.dataset.load_joint_states`, the ``ros`` extra; its rules for
   bad messages and stamps are the live predictor's);
-* a Webots ``.motion`` file: its keyframes played at ``rate_hz``;
+* a Webots ``.motion`` file: its keyframes played at ``rate_hz`` (0: the keyframes' own
+  rate, one frame per keyframe interval);
 * ``.npz`` / ``.csv`` motion files (as :func:`save_motion` writes them): already
   sampled, so they keep their own rate (``rate_hz`` does not resample them);
 * a directory that is not a bag stands, for training, for the bags directly in it.
@@ -22,7 +24,8 @@ Bad messages: a bag's messages that cannot be used (undecodable, malformed, a
 selected joint NaN/inf or out of its limits, a duplicate, outlier or zero stamp) are
 dropped and reported, and the good ones around them stay one segment wherever their
 stamps are continuous (steps up to 0.1 s are bridged by the resampling), so a live
-stream that had some bad messages trains on its good ones. ``strict`` (``--strict``,
+stream that had some bad messages trains on its good ones (steps up to 0.1 s, or three
+frames when that is longer, are bridged). ``strict`` (``--strict``,
 the trainer's ``strict``) refuses instead a recording with more than
 ``MAX_BAD_FRACTION`` bad messages (:class:`NaNRecordingError` when the NaN/inf ones
 alone are that many, else :class:`BadMessagesError`), or one whose bad messages cut
@@ -361,7 +364,8 @@ def _read_motion_file(path: Path, rate_hz: float) -> Motion:
         from nao_gpdm.webots import read_webots_motion
 
         try:
-            return read_webots_motion(path).to_motion(rate_hz=rate_hz)
+            motion = read_webots_motion(path)
+            return motion.to_motion(rate_hz=rate_hz or motion.keyframe_rate_hz())
         except ValueError as exc:
             text = str(exc)
             raise NotABagError(text if text.startswith(str(path)) else f"{path}: {text}") from None
@@ -532,7 +536,8 @@ def load_motion(
     """A motion from a bag (its first gap-free segment of ``topic``, resampled to
     ``rate_hz``; bad messages dropped, or with ``strict`` refused as the module says), a
     Webots ``.motion`` file (played at ``rate_hz``) or an ``.npz``/``.csv`` file (as
-    :func:`save_motion` writes it, at its own rate).
+    :func:`save_motion` writes it, at its own rate). ``rate_hz`` 0: a bag's or a motion
+    file's own rate (the module says how).
 
     Raises:
         TrainingInputError: a subclass saying what is wrong with the input (see the module).
@@ -671,26 +676,33 @@ def load_training_data(
     # Empty means every joint of the first input; later inputs must have them too.
     joint_names = tuple(config.joint_names)
     stop = config.start_frame + config.n_frames
+    # 0: the first input's own rate, which the others are then resampled to
+    rate_hz = config.rate_hz
     motions: list[Motion] = []
     problems: list[dict[str, int]] = []
     for path in paths:
         if is_bag(path):
             motion, dataset = _read_bag(
-                path, config.topic, config.rate_hz, joint_names, stop, strict=strict
+                path, config.topic, rate_hz, joint_names, stop, strict=strict
             )
             problems.append(_problem_counts(dataset))
+            rate_hz = rate_hz or dataset.rate_hz
         else:
-            motion = load_motion(path, topic=config.topic, rate_hz=config.rate_hz)
+            motion = load_motion(path, topic=config.topic, rate_hz=rate_hz)
             problems.append({})
+            if not rate_hz and motion.n_frames > 1:
+                rate_hz = motion.rate_hz
         joint_names = joint_names or motion.joint_names
         motions.append(motion)
+    if not config.rate_hz:
+        log.info("training at %g Hz, the rate of %s", rate_hz, paths[0])
     return prepare_training_data(
         motions,
         config,
         joint_names,
         sources=[str(p) for p in paths],
         problems=problems,
-        rate_hz=_frame_rate(motions, paths, config.rate_hz),
+        rate_hz=_frame_rate(motions, paths, rate_hz),
     )
 
 

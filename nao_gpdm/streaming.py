@@ -73,6 +73,11 @@ MAX_ABS_POSITION = 1e3
 #: the bag reader alike.
 LIMIT_MARGIN_RAD = 0.25
 _MAPPERS_KEPT = 8
+#: Every this many steps between accepted messages, their median is held against the
+#: model's step; one further off than ``RATE_MISMATCH`` of it is said once (each message
+#: is one model step: a 20 Hz model fed 100 Hz input runs five times too fast).
+RATE_CHECK_MESSAGES = 100
+RATE_MISMATCH = 0.3
 _MISSING_SETS_KEPT = 64
 RELIABILITIES = ("reliable", "best_effort")
 
@@ -566,6 +571,8 @@ class StreamPredictor:
         self.input_age_s = RollingStats()
         self.uncertainty = RollingStats(100)
         self._arrivals: deque[float] = deque(maxlen=200)
+        self._steps_ns: deque[int] = deque(maxlen=RATE_CHECK_MESSAGES)
+        self._last_time_ns: int | None = None
         self._missing_seen: set[tuple[str, ...]] = set()
 
     def _init_generation(self) -> None:
@@ -697,10 +704,32 @@ class StreamPredictor:
         self.rejected[reason] += 1
         return Rejection(reason, detail, self.rejected[reason] == 1)
 
-    def _notice(self, kind: str, text: str) -> None:
+    def _notice(self, kind: str, text: str, counted: bool = True) -> None:
         if kind not in self._noticed:
             self._noticed.add(kind)
-            self._notices.append(text + "; later ones are only counted in the diagnostics")
+            suffix = "; later ones are only counted in the diagnostics" if counted else ""
+            self._notices.append(text + suffix)
+
+    def _check_rate(self, time_ns: int, restarted: bool) -> None:
+        """Keep the step since the last accepted message; every
+        :data:`RATE_CHECK_MESSAGES` of them, say once if the input's rate is not the model's."""
+        last, self._last_time_ns = self._last_time_ns, time_ns
+        if last is None or restarted or "rate" in self._noticed:
+            return
+        self._steps_ns.append(time_ns - last)
+        if len(self._steps_ns) < RATE_CHECK_MESSAGES or self.outputs % RATE_CHECK_MESSAGES:
+            return
+        step_ns = float(np.median(self._steps_ns))
+        if abs(step_ns / self.step_ns - 1.0) > RATE_MISMATCH:
+            self._notice(
+                "rate",
+                f"the input comes every {step_ns / 1e6:.3g} ms ({1e9 / step_ns:.3g} Hz) but "
+                f"the model steps {self.step_ns / 1e6:.3g} ms ({self.rate_hz:g} Hz): each "
+                "message is taken as one model step, so the predictions run at the wrong "
+                "speed; train on a recording at the input's rate (the trainer's rate_hz 0 "
+                "takes a recording's own)",
+                counted=False,
+            )
 
     def take_notices(self) -> list[str]:
         """What to log since the last call: the first restart of each kind, the first
@@ -836,6 +865,7 @@ class StreamPredictor:
             self.filter.reset()
             return self._reject(RejectReason.FAILED, str(exc))
         self.latent_ = step.latent
+        self._check_rate(time_ns, verdict.restarts)
         next_pose, ahead = step.next_pose, step.horizon
         if self.settings.clamp:
             # the ufuncs themselves (np.clip's Python wrapper costs more than the work);

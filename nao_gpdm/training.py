@@ -96,8 +96,10 @@ class TrainingConfig:
 
     ``joint_names`` empty means every joint of the first input, in its order.
     ``rate_hz`` is the rate bags (and Webots ``.motion`` files) are resampled to
-    and so the model's time step; ``.npz``/``.csv`` motion files keep their own
-    (:mod:`nao_gpdm.datasets`).
+    and so the model's time step; 0 (the default): the first input's own rate, so a
+    recording made at 10-30 Hz through NAOqi is modelled at the rate a stream of it
+    arrives at, not interpolated up to 100 Hz (the DCM's 100 Hz recordings read 100);
+    ``.npz``/``.csv`` motion files keep their own (:mod:`nao_gpdm.datasets`).
     ``reduction_params`` are keyword arguments of
     :func:`nao_gpdm.reduction.make_reduction` (kernel parameters such as
     ``sigma``, ``xi2``, ``degree``; ``standardize``); what it leaves out keeps the
@@ -151,7 +153,7 @@ class TrainingConfig:
 
     topic: str = "/joint_states"
     joint_names: tuple[str, ...] = DEFAULT_JOINT_NAMES
-    rate_hz: float = 100.0
+    rate_hz: float = 0.0
     start_frame: int = 0
     n_frames: int = 500
     reduction: str = PRODUCT_REDUCTION
@@ -195,8 +197,12 @@ class TrainingConfig:
         if repeated:
             fail("joint_names", f"repeated: {', '.join(repeated)}")
         set_("joint_names", names)
-        if not (is_real(self.rate_hz) and self.rate_hz > 0):
-            fail("rate_hz", f"must be a positive number (Hz), got {self.rate_hz!r}")
+        if not (is_real(self.rate_hz) and self.rate_hz >= 0):
+            fail(
+                "rate_hz",
+                f"must be a positive number (Hz), or 0 for the recording's own, "
+                f"got {self.rate_hz!r}",
+            )
         set_("rate_hz", float(self.rate_hz))
         for name, minimum in (
             ("n_components", 1),

@@ -58,6 +58,15 @@ class WebotsMotion:
         """Time of the last keyframe (playback starts at 0 s)."""
         return float(self.times[-1])
 
+    def keyframe_rate_hz(self) -> float:
+        """The keyframes' own rate: 1 / their median interval, to three significant
+        digits (Webots' NAO motions keep one keyframe per 40 ms: 25 Hz)."""
+        steps = np.diff(self.times)
+        steps = steps[steps > 0]
+        if steps.size == 0:
+            raise ValueError(f"{self.source or 'motion'}: one keyframe has no rate")
+        return float(f"{1.0 / float(np.median(steps)):.3g}")
+
     @property
     def unspecified_joint_names(self) -> tuple[str, ...]:
         """Joints that are ``*`` in every keyframe."""

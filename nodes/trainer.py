@@ -13,8 +13,9 @@ same without ROS). A job, not a server: it loads, fits, writes the model file an
 - ``joint_names`` (string array, default the 23 joints of METHOD.md §1): the modelled
   joints; ``['all']`` (or ``[]``): every joint of the first bag. Joints that do not move in the
   training frames are left out (logged, and listed in the model's metadata).
-- ``rate_hz`` (double, default 100.0): messages are resampled to this rate; it is
-  the model's time step, recorded for the predictor.
+- ``rate_hz`` (double, default 0.0): messages are resampled to this rate; it is
+  the model's time step, recorded for the predictor; 0: the rate the first bag was
+  recorded at.
 - ``start_frame`` (int, default 0) and ``n_frames`` (int, default 500, as in the
   paper): the frames of each bag that are fitted; the rest is held out and scored.
 - ``reduction`` (string, default ``rbf_ht_a``): the latent initialisation, one of
@@ -140,7 +141,11 @@ class TrainerNode(Node):
             list(DEFAULT_JOINT_NAMES),
             d(description="modelled joints; ['all']: every joint of the first bag"),
         )
-        declare("rate_hz", 100.0, d(description="resampling rate = model step (Hz)"))
+        declare(
+            "rate_hz",
+            TrainingConfig.rate_hz,
+            d(description="resampling rate = model step (Hz); 0: the first bag's own"),
+        )
         declare("start_frame", 0, d(description="first frame of each bag fitted"))
         declare("n_frames", 500, d(description="frames of each bag fitted; the rest is held out"))
         declare("reduction", TrainingConfig.reduction, d(description="latent initialisation"))

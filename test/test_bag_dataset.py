@@ -230,7 +230,7 @@ def test_bad_requests_are_value_errors(tmp_path: Path, crafted: tuple[Path, Craf
     with pytest.raises(ValueError, match="has type std_msgs/msg/String"):
         load_joint_states(tmp_path / "strings")
     with pytest.raises(ValueError, match="rate_hz"):
-        load_joint_states(path, rate_hz=0)
+        load_joint_states(path, rate_hz=-1.0)
     with pytest.raises(ValueError, match="duplicate"):
         load_joint_states(path, joint_names=["HeadYaw", "HeadYaw"])
 
@@ -278,3 +278,35 @@ def test_outlier_and_zero_stamps_are_held_then_dropped_or_start_a_run(tmp_path: 
     assert "+1000000.0" in data.problems[0].detail
     # The good messages around them are one run.
     assert len(data.segments) == 1 and data.used_count == 28
+
+
+def _jittered_bag(path: Path, rate_hz: float, n: int, jitter: float, seed: int = 0) -> list[int]:
+    """``n`` good messages at ``rate_hz``, each step off by up to ``jitter`` of itself
+    (NAOqi's ALMemory read from a Python loop); their stamps."""
+    rng = np.random.default_rng(seed)
+    bag = CraftedBag(path)
+    step = 1e9 / rate_hz
+    stamps = [T0 + int(k * step + rng.uniform(-jitter, jitter) * step) for k in range(n)]
+    for stamp in stamps:
+        bag.good_message(stamp)
+    bag.writer.close()
+    return stamps
+
+
+@pytest.mark.parametrize(("rate_hz", "jitter"), [(10.0, 0.3), (20.0, 0.2), (100.0, 0.1)])
+def test_rate_zero_keeps_the_recordings_own_rate_and_its_jitter_cuts_nothing(
+    tmp_path: Path, rate_hz: float, jitter: float
+) -> None:
+    stamps = _jittered_bag(tmp_path / "slow", rate_hz, 200, jitter)
+    data = load_joint_states(tmp_path / "slow", rate_hz=0)
+    # The median of the jittered steps, to three digits.
+    assert data.rate_hz == pytest.approx(rate_hz, rel=0.02)
+    assert data.rate_hz == float(f"{1e9 / np.median(np.diff(stamps)):.3g}")
+    # One segment (a 10 Hz recording's 130 ms steps are bridged: three frames), with
+    # about as many frames as messages, not five or ten times as many.
+    assert len(data.segments) == 1 and not data.problems
+    frames = data.segments[0].n_frames
+    assert abs(frames - 200) <= 5, frames
+    if rate_hz < 100:  # what a 100 Hz grid makes of it: interpolated frames
+        upsampled = load_joint_states(tmp_path / "slow", rate_hz=100.0).segments
+        assert sum(s.n_frames for s in upsampled) >= 3 * frames

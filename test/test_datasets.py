@@ -52,6 +52,7 @@ from nao_gpdm.model_io import load_model  # noqa: E402
 from nao_gpdm.motion import Motion  # noqa: E402
 from nao_gpdm.synth import synthesize  # noqa: E402
 from nao_gpdm.training import TrainingConfig, TrainingConfigError  # noqa: E402
+from nao_gpdm.webots import read_webots_motion  # noqa: E402
 
 EPOCH_NS = 1_700_000_000 * 10**9
 STEP_NS = 10_000_000  # 100 Hz
@@ -531,3 +532,32 @@ def test_an_unstamped_bag_is_timed_by_its_log_times(tmp_path, walk_long):
     motion = load_motion(bag)
     assert motion.n_frames == 120
     np.testing.assert_allclose(motion.positions, walk_long.positions[:120], atol=1e-12)
+
+
+def test_training_takes_the_first_inputs_own_rate_and_resamples_the_others_to_it(
+    tmp_path: Path,
+) -> None:
+    slow_motion = synthesize("walk_forward", 150, rate_hz=20.0, seed=1)
+    fast_motion = synthesize("walk_forward", 400, rate_hz=50.0, seed=2)
+    slow = write_motion_bag(slow_motion, tmp_path / "slow")
+    fast = write_motion_bag(fast_motion, tmp_path / "fast")
+    data = load_training_data([slow, fast], TrainingConfig(n_frames=100, joint_names=()))
+    assert data.rate_hz == 20.0
+    names = data.joint_names
+    np.testing.assert_allclose(data.sequences[0], slow_motion.select(names)[:100], atol=1e-12)
+    # The 50 Hz bag on the first one's 20 Hz grid: its angles interpolated at k / 20 s.
+    times = np.arange(100) / 20.0
+    expected = np.column_stack(
+        [np.interp(times, fast_motion.times, column) for column in fast_motion.select(names).T]
+    )
+    np.testing.assert_allclose(data.sequences[1], expected, atol=1e-9)
+    # A rate that is given is the grid, whatever the recording's.
+    given = load_training_data([slow], TrainingConfig(rate_hz=50.0, n_frames=100, joint_names=()))
+    assert given.rate_hz == 50.0
+
+
+def test_a_webots_motions_own_rate_is_its_keyframes(shared_data: Path) -> None:
+    path = shared_data / "webots_nao" / "Forwards50.motion"
+    own = load_motion(path, rate_hz=0)
+    assert own.rate_hz == pytest.approx(25.0)
+    assert own.n_frames == len(read_webots_motion(path).times)

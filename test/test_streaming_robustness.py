@@ -476,3 +476,25 @@ def test_the_bag_reader_uses_the_messages_the_predictor_uses(
     assert len(jumps) == 1
     assert used == predicted | set(jumps)
     assert stream.status()["stamp_jumps"] == 1
+
+
+@pytest.mark.parametrize(("step_ms", "said"), [(50.0, True), (10.0, False), (12.0, False)])
+def test_input_at_another_rate_than_the_models_is_said_once(
+    model: GPDM, poses: np.ndarray, step_ms: float, said: bool
+) -> None:
+    from nao_gpdm.streaming import RATE_CHECK_MESSAGES
+
+    stream = _stream(model, reset_gap_s=1.0)
+    rng = np.random.default_rng(0)
+    stamp = T0
+    for k in range(2 * RATE_CHECK_MESSAGES + 1):
+        # Steps jittered by up to a fifth, as a NAOqi loop's are.
+        stamp += int(step_ms * 1e6 * (1 + rng.uniform(-0.2, 0.2)))
+        assert isinstance(_send(stream, NAMES, poses[k % len(poses)], stamp), Prediction)
+    notices = [n for n in stream.take_notices() if "model steps" in n]
+    if said:
+        assert len(notices) == 1, notices
+        assert "the input comes every 5" in notices[0]  # ~50 ms, the jitter's median
+        assert "model steps 10 ms (100 Hz)" in notices[0]
+    else:
+        assert notices == []

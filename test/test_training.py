@@ -140,7 +140,7 @@ def test_defaults_are_the_papers_setup_with_the_products_departures():
     assert (config.optimizer, paper.optimizer) == ("L-BFGS-B", "L-BFGS-B-bounded")
     assert (config.n_restarts, paper.n_restarts) == (0, 2)
     assert (config.n_components, config.balanced) == (3, True)
-    assert (config.topic, config.rate_hz) == ("/joint_states", 100.0)
+    assert (config.topic, config.rate_hz) == ("/joint_states", 0.0)  # the recording's own
     model = TrainingConfig(n_outer=7, n_inner=4, balanced=False, seed=3).make_model()
     assert isinstance(model, GPDM)
     assert (model.n_outer, model.n_inner, model.balanced, model.seed) == (7, 4, False, 3)
@@ -154,7 +154,7 @@ def test_defaults_are_the_papers_setup_with_the_products_departures():
         ("n_frames", 2, ">= 4"),
         ("n_frames", 100.0, "integer"),
         ("start_frame", -1, ">= 0"),
-        ("rate_hz", 0.0, "positive"),
+        ("rate_hz", -1.0, "positive"),
         ("rate_hz", float("nan"), "positive"),
         ("n_outer", 0, ">= 1"),
         ("n_inner", -1, ">= 0"),

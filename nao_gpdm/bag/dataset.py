@@ -299,17 +299,57 @@ def _decode_values(
     return decoded, source_names, mapper(positions)
 
 
+#: ``load_joint_states``' grid when a recording's own rate cannot be told (one message).
+DEFAULT_RATE_HZ = 100.0
+#: The shortest step that ends a segment (``max_gap_s=None``): longer ones at low rates.
+DEFAULT_MAX_GAP_S = 0.1
+
+
+def own_rate_hz(times_ns: Sequence[Sequence[int]]) -> float | None:
+    """A recording's own rate: 1 / the median interval between consecutive times (ns)
+    of each sequence, to three significant digits (so receive-time jitter does not move
+    it: the sim's 100 Hz bags read 99.99 Hz to four). None when no sequence has two
+    distinct times.
+    """
+    steps = [np.diff(np.asarray(times, dtype=np.int64)) for times in times_ns if len(times) > 1]
+    positive = np.concatenate(steps)[np.concatenate(steps) > 0] if steps else np.empty(0)
+    if positive.size == 0:
+        return None
+    return float(f"{_NS / float(np.median(positive)):.3g}")
+
+
+def recorded_rate_hz(
+    paths: str | os.PathLike[str] | Sequence[str | os.PathLike[str]], topic: str = "/joint_states"
+) -> float | None:
+    """The rate ``topic`` was recorded at (:func:`own_rate_hz` of its messages' log
+    times, which need no decoding), or None for fewer than two messages.
+
+    Raises:
+        nao_gpdm.bag.errors.BagReadError: a bag that cannot be read.
+    """
+    if isinstance(paths, (str, os.PathLike)):
+        paths = [paths]
+    return own_rate_hz(
+        [[message.log_time_ns for message in read_topic_messages(p, topic)] for p in paths]
+    )
+
+
 def load_joint_states(
     paths: str | os.PathLike[str] | Sequence[str | os.PathLike[str]],
     topic: str = "/joint_states",
     joint_names: Sequence[str] | None = None,
     rate_hz: float = 100.0,
-    max_gap_s: float = 0.1,
+    max_gap_s: float | None = None,
     min_frames: int = 2,
     limit_margin_rad: float | None = None,
 ) -> BagDataset:
     """Read ``topic`` (sensor_msgs/JointState) of the bags into uniformly sampled segments.
 
+    ``rate_hz`` is the sampling grid's rate; 0: the recording's own
+    (:func:`recorded_rate_hz`), so a recording made at 10-30 Hz through NAOqi is not
+    interpolated up to a rate it never had. A step between two messages longer than
+    ``max_gap_s`` ends a segment; None: 0.1 s, or three steps of the grid if longer (a
+    10 Hz recording's jitter must not cut it at every message).
     ``joint_names`` None takes the names of the first usable message, in its order.
     ``limit_margin_rad`` None: any finite position is used (a plain reader, as ``nao-gpdm
     bag check`` wants it); a number: the predictor's value rule too (out_of_range), as
@@ -323,11 +363,12 @@ def load_joint_states(
             recorder left).
     """
     rate_hz = float(rate_hz)
-    if not np.isfinite(rate_hz) or rate_hz <= 0:
-        raise ValueError(f"rate_hz must be positive, got {rate_hz}")
-    max_gap_s = float(max_gap_s)
-    if not np.isfinite(max_gap_s) or max_gap_s <= 0:
-        raise ValueError(f"max_gap_s must be positive, got {max_gap_s}")
+    if not np.isfinite(rate_hz) or rate_hz < 0:
+        raise ValueError(f"rate_hz must be positive (or 0: the recording's own), got {rate_hz}")
+    if max_gap_s is not None:
+        max_gap_s = float(max_gap_s)
+        if not np.isfinite(max_gap_s) or max_gap_s <= 0:
+            raise ValueError(f"max_gap_s must be positive, got {max_gap_s}")
     if isinstance(min_frames, bool) or int(min_frames) != min_frames or min_frames < 1:
         raise ValueError(f"min_frames must be a positive integer, got {min_frames!r}")
     if isinstance(paths, (str, os.PathLike)):
@@ -335,6 +376,10 @@ def load_joint_states(
     bag_paths = [Path(p) for p in paths]
     if not bag_paths:
         raise ValueError("no bag given")
+    if rate_hz == 0:
+        rate_hz = recorded_rate_hz(bag_paths, topic) or DEFAULT_RATE_HZ
+    if max_gap_s is None:
+        max_gap_s = max(DEFAULT_MAX_GAP_S, 3.0 / rate_hz)
     names: tuple[str, ...] | None = tuple(joint_names) if joint_names is not None else None
     if names is not None and not names:
         raise ValueError("joint_names is empty")

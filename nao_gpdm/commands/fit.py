@@ -165,7 +165,11 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
         "--topic", default="/joint_states", help="JointState topic when the input is a bag"
     )
     group.add_argument(
-        "--rate", type=float, default=100.0, help="resampling rate for bags/.motion (Hz)"
+        "--rate",
+        type=float,
+        default=0.0,
+        help="resampling rate for bags/.motion (Hz), the model's time step (default 0: "
+        "the first input's own rate)",
     )
     group.add_argument(
         "--strict",
