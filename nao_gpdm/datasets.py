@@ -717,7 +717,8 @@ def prepare_training_data(
     """Cut the frame window out of each motion and drop the joints that do not move.
 
     ``joint_names`` defaults to ``config.joint_names`` (empty: the first motion's);
-    ``rate_hz`` (the motions' frame rate, recorded as the model step) to ``config.rate_hz``.
+    ``rate_hz`` (the motions' frame rate, recorded as the model step) to ``config.rate_hz``,
+    and where that is 0, to the first motion's own.
 
     Raises:
         JointNotInBagError: a motion lacks a selected joint.
@@ -729,6 +730,8 @@ def prepare_training_data(
     names = tuple(joint_names or config.joint_names or motions[0].joint_names)
     sources = list(sources) if sources is not None else [m.source for m in motions]
     rate = float(rate_hz if rate_hz is not None else config.rate_hz)
+    if rate == 0 and motions[0].n_frames > 1:
+        rate = float(f"{motions[0].rate_hz:.9g}")  # 1 / median(diff(times)) less its float noise
     start, stop = config.start_frame, config.start_frame + config.n_frames
     trains, rests, infos = [], [], []
     for k, (motion, source) in enumerate(zip(motions, sources)):
