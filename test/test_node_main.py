@@ -38,14 +38,19 @@ _SHUT_DOWN_MID_CALLBACK = textwrap.dedent(
 )
 
 
-def test_a_shutdown_under_a_running_callback_is_a_clean_stop() -> None:
-    done = subprocess.run(
-        [sys.executable, "-c", _SHUT_DOWN_MID_CALLBACK],
+def _run(script: str) -> subprocess.CompletedProcess[str]:
+    """``script`` in a Python process of its own, on a DDS domain of its own."""
+    return subprocess.run(
+        [sys.executable, "-c", script],
         env=ros_env(next_domain_id()),
         capture_output=True,
         text=True,
         timeout=60,
     )
+
+
+def test_a_shutdown_under_a_running_callback_is_a_clean_stop() -> None:
+    done = _run(_SHUT_DOWN_MID_CALLBACK)
     assert done.returncode == 0, done.stderr
     assert "Traceback" not in done.stderr and "racing: stopped" in done.stderr + done.stdout
 
@@ -82,13 +87,7 @@ _HANGS_IN_TEARDOWN = textwrap.dedent(
 
 
 def test_a_teardown_that_hangs_still_ends_the_process_with_its_code() -> None:
-    done = subprocess.run(
-        [sys.executable, "-c", _HANGS_IN_TEARDOWN],
-        env=ros_env(next_domain_id()),
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
+    done = _run(_HANGS_IN_TEARDOWN)
     assert done.returncode == 3, done.stderr
     assert "hanging: stopped" in done.stderr
     assert "did not tear the node down within 1 s" in done.stderr
