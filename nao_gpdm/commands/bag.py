@@ -28,8 +28,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     check.add_argument("paths", type=Path, nargs="+", metavar="BAG")
     check.add_argument("--topic", default="/joint_states")
-    check.add_argument("--rate", type=float, default=100.0, help="resampling rate in Hz (100)")
-    check.add_argument("--max-gap", type=float, default=0.1, help="longest gap in s (0.1)")
+    check.add_argument(
+        "--rate",
+        type=float,
+        default=0.0,
+        help="resampling rate in Hz (default 0: the rate the bag was recorded at)",
+    )
+    check.add_argument(
+        "--max-gap",
+        type=float,
+        default=None,
+        help="longest step bridged, in s (default: 0.1, or three frames where that is longer)",
+    )
     check.add_argument("--joints", nargs="+", default=None, help="joint names (default: all)")
     check.set_defaults(func=run_check)
 
