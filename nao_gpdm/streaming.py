@@ -74,8 +74,9 @@ MAX_ABS_POSITION = 1e3
 LIMIT_MARGIN_RAD = 0.25
 _MAPPERS_KEPT = 8
 #: Every this many steps between accepted messages, their median is held against the
-#: model's step; one further off than ``RATE_MISMATCH`` of it is said once (each message
-#: is one model step: a 20 Hz model fed 100 Hz input runs five times too fast).
+#: model's step; one shorter by more than ``RATE_MISMATCH`` of it is said once (a message
+#: closer than a model step to the last is still one model step: a 20 Hz model fed 100 Hz
+#: input runs five times too fast; a slower stream is stepped by its stamps).
 RATE_CHECK_MESSAGES = 100
 RATE_MISMATCH = 0.3
 _MISSING_SETS_KEPT = 64
@@ -720,14 +721,14 @@ class StreamPredictor:
         if len(self._steps_ns) < RATE_CHECK_MESSAGES or self.outputs % RATE_CHECK_MESSAGES:
             return
         step_ns = float(np.median(self._steps_ns))
-        if abs(step_ns / self.step_ns - 1.0) > RATE_MISMATCH:
+        if step_ns < (1.0 - RATE_MISMATCH) * self.step_ns:
             self._notice(
                 "rate",
                 f"the input comes every {step_ns / 1e6:.3g} ms ({1e9 / step_ns:.3g} Hz) but "
                 f"the model steps {self.step_ns / 1e6:.3g} ms ({self.rate_hz:g} Hz): each "
-                "message is taken as one model step, so the predictions run at the wrong "
-                "speed; train on a recording at the input's rate (the trainer's rate_hz 0 "
-                "takes a recording's own)",
+                "message is taken as one model step, so the predictions run too fast; "
+                "train on a recording at the input's rate (the trainer's rate_hz 0 takes "
+                "a recording's own)",
                 counted=False,
             )
 
@@ -859,8 +860,13 @@ class StreamPredictor:
             if self.filter.latent_ is not None:
                 self.filter.reset()
                 self.resets += 1
+        # Model steps since the last message used: a lost message, or a stream slower
+        # than the model, advances the prior that far (a faster one's are one step each).
+        steps = 1
+        if self._last_time_ns is not None and not verdict.restarts:
+            steps = max(1, round((time_ns - self._last_time_ns) / self.step_ns))
         try:
-            step = self.filter.step(pose, horizon)
+            step = self.filter.step(pose, horizon, steps)
         except (ValueError, np.linalg.LinAlgError) as exc:
             self.filter.reset()
             return self._reject(RejectReason.FAILED, str(exc))

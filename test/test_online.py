@@ -579,3 +579,50 @@ def test_newton_gives_up_near_a_known_optimum(walk):
         assert b is not None and np.allclose(a[0], b[0]) and a[2] == b[2]
         others += 1
     assert others, "no start found another optimum: the test no longer tests it"
+
+
+@pytest.fixture(scope="module")
+def default_walk():
+    """The trainer's default model (second order, the stacked correction) of 300 frames
+    of the synthetic walk (I=5), and 400 held-out frames at 100 Hz."""
+    from nao_gpdm.datasets import prepare_training_data
+    from nao_gpdm.training import TrainingConfig, train
+
+    motion = synthesize("walk_forward", 700, 100.0, seed=0)
+    config = TrainingConfig(n_frames=300, n_outer=5)
+    data = prepare_training_data([motion], config)
+    return train(data, config), data.held_out[0]
+
+
+@pytest.mark.parametrize("gap", [2, 4])
+def test_a_step_over_lost_frames_advances_the_dynamics_that_far(default_walk, gap):
+    """Every ``gap``-th frame only (lost messages, or a slower stream): stepping by
+    ``gap`` model steps predicts the next frame far better than taking each message as
+    one step, and the fast filter agrees with the scipy reference doing the same."""
+    model, test = default_walk
+    by_steps, one_each = LatentFilter(model), LatentFilter(model)
+    reference = LatentFilter(model, solver="scipy")
+    frames = range(0, 200, gap)
+    errors: dict[str, list[np.ndarray]] = {"steps": [], "one": [], "last": []}
+    for k, t in enumerate(frames):
+        steps = 1 if k == 0 else gap
+        fast, ref = by_steps.step(test[t], steps=steps), reference.step(test[t], steps=steps)
+        # as closely as they agree one step at a time (the two solvers' tolerances)
+        np.testing.assert_allclose(fast.latent, ref.latent, atol=1e-4)
+        np.testing.assert_allclose(fast.horizon, ref.horizon, atol=1e-4)
+        if k >= 3:  # past the filter's start
+            errors["steps"].append(fast.next_pose - test[t + 1])
+            errors["one"].append(one_each.step(test[t]).next_pose - test[t + 1])
+            errors["last"].append(test[t] - test[t + 1])
+        else:
+            one_each.step(test[t])
+    rmse = {name: float(np.sqrt(np.mean(np.square(e)))) for name, e in errors.items()}
+    assert rmse["steps"] < 0.8 * rmse["one"], rmse
+    assert rmse["steps"] < 0.6 * rmse["last"], rmse
+
+
+def test_steps_must_be_a_positive_integer(walk):
+    model, test = walk
+    for bad in (0, -1, 1.5, "2"):
+        with pytest.raises(ValueError, match="steps"):
+            LatentFilter(model).step(test[0], steps=bad)

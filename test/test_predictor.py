@@ -149,7 +149,8 @@ def test_filter_mode_outputs_and_bad_inputs(tiny_model_path: Path, tiny_walk: np
                 probe.send(NAMES[:gone] + NAMES[gone + 1 :], np.delete(values, gone), stamp(k))
                 with_nan = values.copy()
                 with_nan[gone] = np.nan
-                expected[stamp(k)] = reference.step(with_nan)
+                # the bad ones at 40-43 were dropped: 44 is five model steps after 39
+                expected[stamp(k)] = reference.step(with_nan, steps=5 if k == 44 else 1)
             rng = np.random.default_rng(5)
             extra = ["RHand", "LHand", "RHipYawPitch"]
             for k in (47, 48, 49):  # reordered, with joints the model does not have

@@ -237,10 +237,10 @@ def test_a_long_stamp_gap_restarts_the_filter(model: GPDM, held_out: np.ndarray)
         stream.process(NAMES, pose, T0 + i * STEP_NS)
         reference.step(pose)
     last = T0 + 9 * STEP_NS
-    # 0.4 s later: still the same stream (the prior is kept).
+    # 0.4 s later: still the same stream, the prior 40 model steps on.
     kept = _prediction(stream.process(NAMES, held_out[10], last + 400_000_000))
     np.testing.assert_allclose(
-        kept.step.latent, reference.step(held_out[10]).latent, rtol=0, atol=1e-12
+        kept.step.latent, reference.step(held_out[10], steps=40).latent, rtol=0, atol=1e-12
     )
     assert stream.resets == 0
     # 0.6 s later: a new start, as a fresh filter without a prior.

@@ -478,10 +478,14 @@ def test_the_bag_reader_uses_the_messages_the_predictor_uses(
     assert stream.status()["stamp_jumps"] == 1
 
 
-@pytest.mark.parametrize(("step_ms", "said"), [(50.0, True), (10.0, False), (12.0, False)])
-def test_input_at_another_rate_than_the_models_is_said_once(
+@pytest.mark.parametrize(
+    ("step_ms", "said"), [(2.0, True), (10.0, False), (8.0, False), (50.0, False)]
+)
+def test_input_faster_than_the_model_is_said_once(
     model: GPDM, poses: np.ndarray, step_ms: float, said: bool
 ) -> None:
+    """Messages closer than a model step are each one step: said once. A slower stream is
+    stepped by its stamps (the next test), so it is not."""
     from nao_gpdm.streaming import RATE_CHECK_MESSAGES
 
     stream = _stream(model, reset_gap_s=1.0)
@@ -494,7 +498,24 @@ def test_input_at_another_rate_than_the_models_is_said_once(
     notices = [n for n in stream.take_notices() if "model steps" in n]
     if said:
         assert len(notices) == 1, notices
-        assert "the input comes every 5" in notices[0]  # ~50 ms, the jitter's median
+        assert "the input comes every 2" in notices[0]  # ~2 ms, the jitter's median
         assert "model steps 10 ms (100 Hz)" in notices[0]
     else:
         assert notices == []
+
+
+def test_a_lost_message_or_a_slower_stream_steps_the_filter_by_the_stamps(
+    model: GPDM, poses: np.ndarray
+) -> None:
+    stream = _stream(model)
+    reference = LatentFilter(model, horizon=HORIZON)
+    # 100 Hz, then a message lost (20 ms), then 40 ms apart (25 Hz), then 100 Hz again;
+    # stamps jittered by 2 ms, which rounds away.
+    gaps = [1] * 10 + [2] + [4] * 10 + [1] * 5
+    stamp, frame = T0, 0
+    for k, gap in enumerate(gaps):
+        stamp += gap * STEP_NS + (2_000_000 if k % 2 else -2_000_000)
+        frame += gap
+        result = _send(stream, NAMES, poses[frame], stamp)
+        _same(result, reference.step(poses[frame], steps=1 if k == 0 else gap))
+    assert stream.status()["filter_resets"] == 0

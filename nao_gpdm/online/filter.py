@@ -187,20 +187,33 @@ class LatentFilter:
         self._recent_poses = None
 
     def _published(
-        self, pose: np.ndarray, observed: np.ndarray, restored: np.ndarray, ahead: np.ndarray
+        self,
+        pose: np.ndarray,
+        observed: np.ndarray,
+        restored: np.ndarray,
+        ahead: np.ndarray,
+        steps: int = 1,
     ) -> np.ndarray:
         """``ahead`` corrected from the recent poses (``ahead`` itself without a
         correction). ``restored``, the model's pose at the current latent, stands in
-        for the joints ``pose`` did not carry."""
+        for the joints ``pose`` did not carry; the ``steps - 1`` frames no message came
+        for are the straight line to it, as a bag's are resampled for training."""
         if self.correction is None:
             return ahead
         current = np.where(observed, pose, restored)
         recent = self._recent_poses
         if recent is None:
             recent = self._recent_poses = np.repeat(current[None], self.correction.window_, 0)
-        else:  # shifted in place: one row in, the oldest out
+            return self.correction.combine(ahead, recent)
+        if steps == 1:  # shifted in place: one row in, the oldest out
             recent[:-1] = recent[1:]
             recent[-1] = current
+            return self.correction.combine(ahead, recent)
+        last = recent[-1].copy()
+        n = min(steps, len(recent))
+        recent[: len(recent) - n] = recent[n:]
+        fractions = np.arange(steps - n + 1, steps + 1) / steps
+        recent[len(recent) - n :] = last + fractions[:, None] * (current - last)
         return self.correction.combine(ahead, recent)
 
     # -- input checks -----------------------------------------------------------------
@@ -351,21 +364,26 @@ class LatentFilter:
         return self.posterior.reference_infer(target, prior)
 
     # -- one message --------------------------------------------------------------------
-    def step(self, pose: np.ndarray, horizon: int | None = None) -> FilterStep:
+    def step(self, pose: np.ndarray, horizon: int | None = None, steps: int = 1) -> FilterStep:
         """Infer the latent of ``pose`` (using the previous one) and predict ahead.
 
         ``horizon`` (default :attr:`horizon`) poses are predicted; 1 gives the next
         pose only, which a caller with nobody to send the horizon to can ask for
-        (each further pose costs a dynamics step and a restored pose).
+        (each further pose costs a dynamics step and a restored pose). ``steps``: the
+        model steps since the previous pose (a message lost between them, or a stream
+        slower than the model): the prior is the dynamics mean that many steps on, its
+        variance the steps' variances summed.
         """
         pose = np.asarray(pose, dtype=float)
         observed = self._observed(pose)
         n_ahead = self.horizon if horizon is None else int(horizon)
         if n_ahead < 1:
             raise ValueError(f"horizon must be >= 1, got {horizon!r}")
+        if not (isinstance(steps, int | np.integer) and steps >= 1):
+            raise ValueError(f"steps must be an integer >= 1, got {steps!r}")
         fast = self.fast_
         if self.solver == "scipy":
-            return self._step_reference(pose, observed, n_ahead)
+            return self._step_reference(pose, observed, n_ahead, steps)
         prior = None
         if self.latent_ is not None:
             cache = self._prior_cache
@@ -375,10 +393,19 @@ class LatentFilter:
                 self._previous = None
                 mean, var = fast.dynamics(self._state(self.latent_))
                 prior = (mean, var + self._prior_widening)
+        before = self.latent_  # the latent one model step before this pose's
+        if prior is not None and steps > 1:
+            assert before is not None
+            for _ in range(steps - 1):
+                mean, var = prior
+                following, step_var = fast.dynamics(
+                    self.posterior.dynamics_state(np.vstack([before, mean]))
+                )
+                before, prior = mean, (following, var + step_var)
         latent = self._infer(pose, observed, prior)
         path = np.empty((n_ahead + 1, fast.dim))
         path[0] = latent
-        recent = latent[None] if self.latent_ is None else np.vstack([self.latent_, latent])
+        recent = latent[None] if before is None else np.vstack([before, latent])
         path[1], variance = fast.dynamics(self.posterior.dynamics_state(recent))
         fast.rollout(path[1:], previous=latent)
         if not math.isfinite(float(path.sum())):  # not with finite inputs; never emit it
@@ -392,8 +419,8 @@ class LatentFilter:
             base[~observed] = 0.0
         ahead = restored[1:]
         ahead += base
-        published = self._published(pose, observed, restored[0], ahead)
-        self._previous = self.latent_
+        published = self._published(pose, observed, restored[0], ahead, steps)
+        self._previous = before
         self.latent_ = latent
         self._prior_cache = (latent, path[1].copy(), variance + self._prior_widening)
         self.n_steps_ += 1
@@ -408,17 +435,25 @@ class LatentFilter:
             gpdm_horizon=ahead,
         )
 
-    def _step_reference(self, pose: np.ndarray, observed: np.ndarray, n_ahead: int) -> FilterStep:
+    def _step_reference(
+        self, pose: np.ndarray, observed: np.ndarray, n_ahead: int, steps: int = 1
+    ) -> FilterStep:
         """The scipy reference with the posterior's own predictive equations."""
         posterior = self.posterior
         prior = None
+        previous = self.latent_
         if self.latent_ is not None:
-            state = self._state(self._recent())
-            mean, var = posterior.predict_next_latent(state[None])
-            prior = (mean[0], float(var[0]) + self._prior_widening)
+            recent = self._recent()
+            total = self._prior_widening
+            for _ in range(steps):
+                mean, var = posterior.predict_next_latent(posterior.dynamics_state(recent)[None])
+                total += float(var[0])
+                recent = np.vstack([recent[-1], mean[0]])
+            previous = recent[-2]
+            prior = (recent[-1], total)
         latent = self._infer(pose, observed, prior)
-        before = latent if self.latent_ is None else self.latent_
-        self._previous, self.latent_ = self.latent_, latent
+        before = latent if previous is None else previous
+        self._previous, self.latent_ = previous, latent
         path = np.empty((n_ahead + 1, latent.shape[0]))
         path[0] = latent
         variance = 0.0
@@ -432,7 +467,7 @@ class LatentFilter:
         restored, restored_var = posterior.latent_to_pose(path)
         base = np.where(observed, pose - restored[0], 0.0)
         ahead = restored[1:] + base
-        published = self._published(pose, observed, restored[0], ahead)
+        published = self._published(pose, observed, restored[0], ahead, steps)
         self.n_steps_ += 1
         return FilterStep(
             latent=latent,
