@@ -713,7 +713,8 @@ class StreamPredictor:
 
     def _check_rate(self, time_ns: int, restarted: bool) -> None:
         """Keep the step since the last accepted message; every
-        :data:`RATE_CHECK_MESSAGES` of them, say once if the input's rate is not the model's."""
+        :data:`RATE_CHECK_MESSAGES` of them, say once if the input comes faster than the
+        model steps."""
         last, self._last_time_ns = self._last_time_ns, time_ns
         if last is None or restarted or "rate" in self._noticed:
             return
