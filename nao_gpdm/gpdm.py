@@ -782,11 +782,12 @@ class GPDM(ParamsMixin):
                 for index, start_latent in enumerate(starts)
             ]
         final = [value for _objective, _vector, _history, _converged, value in fits]
-        objective, vector, history, converged, _value = fits[int(np.argmin(final))]
+        kept = int(np.argmin(final))
+        objective, vector, history, converged, _value = fits[kept]
         if len(starts) > 1:
             log.info(
                 "GPDM kept start %d of %d: final objectives %s",
-                int(np.argmin(final)) + 1,
+                kept + 1,
                 len(starts),
                 ", ".join(f"{value:.6g}" for value in final),
             )

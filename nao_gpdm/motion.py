@@ -11,6 +11,17 @@ import numpy as np
 from nao_gpdm.joints import JointMapper
 
 
+def rate_of_steps(steps_s: np.ndarray) -> float | None:
+    """A recording's own rate from its steps between samples (s): 1 / the median of the
+    positive ones, to three significant digits (so receive-time jitter does not move it:
+    the sim's 100 Hz bags read 99.99 Hz to four). None when no step is positive."""
+    steps_s = np.asarray(steps_s, dtype=float)
+    positive = steps_s[steps_s > 0]
+    if positive.size == 0:
+        return None
+    return float(f"{1.0 / float(np.median(positive)):.3g}")
+
+
 @dataclass
 class Motion:
     """N frames of J named channels (radians for NAO joints) at times in seconds.

@@ -711,14 +711,13 @@ class StreamPredictor:
             suffix = "; later ones are only counted in the diagnostics" if counted else ""
             self._notices.append(text + suffix)
 
-    def _check_rate(self, time_ns: int, restarted: bool) -> None:
-        """Keep the step since the last accepted message; every
-        :data:`RATE_CHECK_MESSAGES` of them, say once if the input comes faster than the
-        model steps."""
-        last, self._last_time_ns = self._last_time_ns, time_ns
-        if last is None or restarted or "rate" in self._noticed:
+    def _check_rate(self, since_ns: int | None) -> None:
+        """Keep the step since the last accepted message (None: none before, or a
+        restart); every :data:`RATE_CHECK_MESSAGES` of them, say once if the input comes
+        faster than the model steps."""
+        if since_ns is None or "rate" in self._noticed:
             return
-        self._steps_ns.append(time_ns - last)
+        self._steps_ns.append(since_ns)
         if len(self._steps_ns) < RATE_CHECK_MESSAGES or self.outputs % RATE_CHECK_MESSAGES:
             return
         step_ns = float(np.median(self._steps_ns))
@@ -863,16 +862,18 @@ class StreamPredictor:
                 self.resets += 1
         # Model steps since the last message used: a lost message, or a stream slower
         # than the model, advances the prior that far (a faster one's are one step each).
-        steps = 1
+        since_ns = None
         if self._last_time_ns is not None and not verdict.restarts:
-            steps = max(1, round((time_ns - self._last_time_ns) / self.step_ns))
+            since_ns = time_ns - self._last_time_ns
+        steps = 1 if since_ns is None else max(1, round(since_ns / self.step_ns))
         try:
             step = self.filter.step(pose, horizon, steps)
         except (ValueError, np.linalg.LinAlgError) as exc:
             self.filter.reset()
             return self._reject(RejectReason.FAILED, str(exc))
         self.latent_ = step.latent
-        self._check_rate(time_ns, verdict.restarts)
+        self._last_time_ns = time_ns
+        self._check_rate(since_ns)
         next_pose, ahead = step.next_pose, step.horizon
         if self.settings.clamp:
             # the ufuncs themselves (np.clip's Python wrapper costs more than the work);

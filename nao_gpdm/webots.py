@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from nao_gpdm.motion import Motion
+from nao_gpdm.motion import Motion, rate_of_steps
 
 HEADER = "#WEBOTS_MOTION"
 VERSION = "V1.0"
@@ -59,13 +59,12 @@ class WebotsMotion:
         return float(self.times[-1])
 
     def keyframe_rate_hz(self) -> float:
-        """The keyframes' own rate: 1 / their median interval, to three significant
-        digits (Webots' NAO motions keep one keyframe per 40 ms: 25 Hz)."""
-        steps = np.diff(self.times)
-        steps = steps[steps > 0]
-        if steps.size == 0:
+        """The keyframes' own rate (:func:`nao_gpdm.motion.rate_of_steps`; Webots' NAO
+        motions keep one keyframe per 40 ms: 25 Hz)."""
+        rate = rate_of_steps(np.diff(self.times))
+        if rate is None:
             raise ValueError(f"{self.source or 'motion'}: one keyframe has no rate")
-        return float(f"{1.0 / float(np.median(steps)):.3g}")
+        return rate
 
     @property
     def unspecified_joint_names(self) -> tuple[str, ...]:

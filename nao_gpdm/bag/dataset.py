@@ -59,7 +59,7 @@ from nao_gpdm.bag.errors import BagReadError, MetadataError
 from nao_gpdm.bag.msgdefs import deserialize_cdr
 from nao_gpdm.bag.reader import BagInfo, BagMessage, bag_info, read_messages
 from nao_gpdm.joints import JointMapper, MissingJointError
-from nao_gpdm.motion import Motion
+from nao_gpdm.motion import Motion, rate_of_steps
 from nao_gpdm.streaming import StampTimeline, StampVerdict, position_bounds
 
 JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
@@ -305,33 +305,23 @@ DEFAULT_RATE_HZ = 100.0
 DEFAULT_MAX_GAP_S = 0.1
 
 
-def own_rate_hz(times_ns: Sequence[Sequence[int]]) -> float | None:
-    """A recording's own rate: 1 / the median interval between consecutive times (ns)
-    of each sequence, to three significant digits (so receive-time jitter does not move
-    it: the sim's 100 Hz bags read 99.99 Hz to four). None when no sequence has two
-    distinct times.
-    """
-    steps = [np.diff(np.asarray(times, dtype=np.int64)) for times in times_ns if len(times) > 1]
-    positive = np.concatenate(steps)[np.concatenate(steps) > 0] if steps else np.empty(0)
-    if positive.size == 0:
-        return None
-    return float(f"{_NS / float(np.median(positive)):.3g}")
-
-
 def recorded_rate_hz(
     paths: str | os.PathLike[str] | Sequence[str | os.PathLike[str]], topic: str = "/joint_states"
 ) -> float | None:
-    """The rate ``topic`` was recorded at (:func:`own_rate_hz` of its messages' log
-    times, which need no decoding), or None for fewer than two messages.
+    """The rate ``topic`` was recorded at (:func:`nao_gpdm.motion.rate_of_steps` of the
+    steps between its messages' log times in each bag, which need no decoding), or None
+    for fewer than two messages.
 
     Raises:
         nao_gpdm.bag.errors.BagReadError: a bag that cannot be read.
     """
     if isinstance(paths, (str, os.PathLike)):
         paths = [paths]
-    return own_rate_hz(
-        [[message.log_time_ns for message in read_topic_messages(p, topic)] for p in paths]
-    )
+    steps_ns = [
+        np.diff(np.array([m.log_time_ns for m in read_topic_messages(p, topic)], dtype=np.int64))
+        for p in paths
+    ]
+    return rate_of_steps(np.concatenate([np.empty(0, np.int64), *steps_ns]) / _NS)
 
 
 def load_joint_states(
