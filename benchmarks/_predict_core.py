@@ -13,6 +13,15 @@ sample, as after a pause on the robot). ``measure_core`` returns one dict:
   ``perf_counter`` per ``step``; ``core_cpu_*``: the thread's CPU time, which leaves
   out the time other processes on a shared machine took from it;
 - ``max_core_rate_hz``: 1 / mean wall time;
+- ``core_at_rate_p50_ms`` ... ``core_at_rate_mean_ms``: the same steps with the
+  messages due every ``1 / at_rate_hz`` s (100 Hz, ``n_at_rate`` of them) and the
+  thread idle in between, as the node sees a stream; ``core_at_rate_over_core_p50``
+  their p50 over the back-to-back p50. Measured here, a step that takes 0.7 ms back
+  to back takes 1.5-1.8 ms 10 ms after the last: what ran on the core meanwhile
+  (this is a shared virtual machine) took its caches, and touching the model's
+  arrays first gets back a third of it, the rest being code (the interpreter's and
+  numpy's); a sleep of 1 ms already costs 0.3 ms. It is what the end-to-end latency
+  at 100 Hz pays, and why it is lower at 250-900 Hz;
 - ``reference_p50_ms`` / ``reference_p99_ms``: the scipy reference
   (:meth:`GPDM.infer_latent` + the GPDM's prediction methods, ``solver="scipy"``) on
   the first ``n_reference`` of the same messages, in the same run (``reference_cpu_*``
@@ -83,6 +92,22 @@ def _time_steps(filt: LatentFilter, messages: np.ndarray, wrap: int):
     return wall, cpu, steps, evaluations
 
 
+def _time_steps_at_rate(filt: LatentFilter, messages: np.ndarray, rate_hz: float) -> np.ndarray:
+    """Wall ms of each ``step`` with the messages due every ``1 / rate_hz`` s, the thread
+    idle in between, as the node sees a stream (the first 5 left out: the pass's start)."""
+    period = 1.0 / rate_hz
+    wall = np.empty(len(messages))
+    filt.reset()
+    due = time.perf_counter()
+    for i, pose in enumerate(messages):
+        due += period
+        time.sleep(max(due - time.perf_counter(), 0.0))
+        w0 = time.perf_counter_ns()
+        filt.step(pose)
+        wall[i] = (time.perf_counter_ns() - w0) / 1e6
+    return wall[5:]
+
+
 def _percentiles(prefix: str, values: np.ndarray) -> dict[str, float]:
     return {
         f"{prefix}_p50_ms": round(float(np.percentile(values, 50)), 4),
@@ -127,6 +152,8 @@ def measure_core(
     horizon: int = 10,
     seed: int = 0,
     model: GPDM | None = None,
+    at_rate_hz: float = 100.0,
+    n_at_rate: int = 300,
 ) -> dict:
     """Fit (unless ``model`` is given: :func:`walk_model` with the same ``n_frames``
     and ``seed``, e.g. to share it with an end-to-end run) and time the core; see the
@@ -169,6 +196,9 @@ def measure_core(
     _time_steps(next_only, test[:50], len(test))
     next_wall, _, _, _ = _time_steps(next_only, messages, len(test))
 
+    # The same steps at a stream's pace: idle between messages, the caches go cold.
+    at_rate = _time_steps_at_rate(fast, messages[: n_at_rate + 5], at_rate_hz)
+
     reference = model.latent_filter(horizon=horizon, solver="scipy")
     n_reference = min(n_reference, n_messages)
     ref_wall, ref_cpu, ref_steps, _ = _time_steps(reference, messages[:n_reference], len(test))
@@ -198,6 +228,9 @@ def measure_core(
         **_percentiles("core", wall),
         **_percentiles("core_cpu", cpu),
         "max_core_rate_hz": round(1e3 / float(wall.mean()), 1),
+        "at_rate_hz": at_rate_hz,
+        **_percentiles("core_at_rate", at_rate),
+        "core_at_rate_over_core_p50": round(float(np.percentile(at_rate, 50)) / core_p50, 2),
         **_percentiles("core_next_only", next_wall),
         "inference_p50_ms": round(float(np.percentile(infer, 50)), 4),
         "inference_p99_ms": round(float(np.percentile(infer, 99)), 4),

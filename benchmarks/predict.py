@@ -6,7 +6,9 @@ Prints one JSON object with, at least:
   (latent inference + next state + restored pose + the 10-pose horizon, corrected)
   for the trainer's default model of a 500-frame, 23-joint walk (3-D, second-order
   dynamics, the stacked correction); ``core_next_only_*`` without the horizon (what
-  the node computes when nobody subscribes to the trajectory);
+  the node computes when nobody subscribes to the trajectory); ``core_at_rate_*``
+  the same steps with the messages 10 ms apart (100 Hz) and the thread idle in
+  between, as the node sees a stream (the caches go cold: ``_predict_core.py``);
   ``speedup_vs_reference`` against the scipy reference in the same run
   (``_predict_core.py`` says how);
 - ``e2e_p50_ms`` / ``e2e_p99_ms``: from publishing a JointState in one process to
