@@ -23,7 +23,7 @@ rollout's latent against the training latent:
 - ``seconds_until_decay``: when the motion died (:func:`seconds_until_decay`); null
   when it still moves after the 60 s;
 - ``data_cycle_amplitude``: what one recorded cycle reaches of the training range
-  (:func:`data_cycle_amplitude`); ``cycle_amplitude_ratio``: ``amplitude_ratio`` over it;
+  (:func:`nao_gpdm.cycle.data_cycle_amplitude`); ``cycle_amplitude_ratio``: ``amplitude_ratio`` over it;
 - ``keeps_cycle``: settles with a period ratio within 0.95-1.05 and a cycle amplitude
   ratio of at least 0.8 (issue #11's goal, against one recorded cycle);
   ``keeps_cycle_full_range``: the same with ``amplitude_ratio`` (against the whole
@@ -74,24 +74,15 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import numpy as np  # noqa: E402
 from _cases import CONFIGS, Case, bag_case, load_cases, model_config  # noqa: E402
 
-from nao_gpdm.gpdm import GPDM  # noqa: E402
-from nao_gpdm.metrics import STATIC_RANGE, dominant_period, rollout_report  # noqa: E402
+from nao_gpdm.cycle import MIN_AMPLITUDE_RATIO, ROLLOUT_S, judge_cycle, moving_joints  # noqa: E402
+from nao_gpdm.metrics import dominant_period  # noqa: E402
 from nao_gpdm.parallel import one_blas_thread  # noqa: E402
 from nao_gpdm.reporting import format_duration, json_ready  # noqa: E402
 from nao_gpdm.training import TrainingConfig, train  # noqa: E402
 
-#: Seconds of rollout judged, at every case's own rate (one length for all: the
-#: stability rule compares quarters of the rollout).
-ROLLOUT_S = 60.0
 #: The motion has died once every later period-long window moves less than this
 #: fraction of the data's peak-to-peak (mean over the moving joints).
 DECAY_FRACTION = 0.1
-#: A joint moves when its data range exceeds this fraction of the largest joint's
-#: (:func:`nao_gpdm.metrics.rollout_report`'s rule).
-MOVING_FRACTION = 0.05
-#: Issue #11's goal for a rollout: the data's period within 5 %, 80 % of its amplitude.
-PERIOD_TOLERANCE = 0.05
-MIN_AMPLITUDE_RATIO = 0.8
 #: I and L of ``--quick``, and of the paper (the walk_forward objectives).
 QUICK_ITERATIONS = (5, 5)
 PAPER_ITERATIONS = (50, 10)
@@ -106,12 +97,6 @@ Progress = Callable[[str], None]
 
 def _stderr(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
-
-
-def moving_joints(data_poses: np.ndarray) -> np.ndarray:
-    """The joints whose data range exceeds ``MOVING_FRACTION`` of the largest one's."""
-    data_range = np.ptp(data_poses, axis=0)
-    return data_range > max(STATIC_RANGE, MOVING_FRACTION * data_range.max())
 
 
 def seconds_until_decay(
@@ -149,50 +134,6 @@ def seconds_until_decay(
     return still_from * window / rate_hz
 
 
-def data_cycle_amplitude(data_poses: np.ndarray, period: float) -> float:
-    """What one recorded cycle reaches of the recording's range: the median over the
-    one-period windows of the data of their peak-to-peak over the data's, mean over the
-    moving joints (1 when the data has no period or is shorter than one).
-
-    A recording whose cycles differ (CMU 07_01), or with bouts between which other
-    joints move (the hand wave), has no single cycle spanning its whole range: a mean
-    rollout that repeats one cycle perfectly reaches this, not 1.
-    """
-    data_poses = np.asarray(data_poses, dtype=float)
-    if not np.isfinite(period) or not 2 <= int(round(period)) <= len(data_poses):
-        return 1.0
-    window = int(round(period))
-    moving = moving_joints(data_poses)
-    data_range = np.ptp(data_poses, axis=0)[moving]
-    amplitudes = [
-        float(np.mean(np.ptp(data_poses[start : start + window], axis=0)[moving] / data_range))
-        for start in range(len(data_poses) - window + 1)
-    ]
-    return float(np.median(amplitudes))
-
-
-def rollout_of(model: GPDM, seconds: float, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
-    """The mean rollout from the first training frame (and the second, for a
-    second-order model), ``seconds`` long: latents and poses.
-
-    A latent that overflowed (a diverging model) gives NaN poses from there on, which
-    :func:`nao_gpdm.metrics.rollout_report` reports as unbounded. This is the rollout
-    before generate mode's guard, which would stop once the latent left the training
-    latents (:data:`nao_gpdm.streaming.LATENT_BOUND_FACTOR`).
-    """
-    order = model.posterior_.dynamics_order
-    start = model.latent_[:order]
-    steps = int(round(seconds * rate_hz)) - (order - 1)
-    with np.errstate(over="ignore", invalid="ignore"):  # divergence is a result here
-        latent = model.rollout(start, steps)
-        if order > 1:
-            latent = np.vstack([start[:-1], latent])
-        finite = np.all(np.isfinite(latent), axis=1)
-        poses = np.full((len(latent), model.posterior_.n_joints), np.nan)
-        poses[finite] = model.latent_to_pose(latent[finite])
-    return latent, poses
-
-
 def data_period_of(case: Case) -> tuple[float, str]:
     """The data period (frames) a rollout is compared with, and where it was measured:
     ``"training"`` (the training frames), or ``"recording"`` (training and held-out
@@ -221,27 +162,17 @@ def run_case(case: Case, progress: Progress | None = None) -> dict[str, Any]:
     model = train(data, replace(data.config, correction="none"))
     fit_s = time.perf_counter() - start
     poses = data.sequences[0]
-    latent, rollout = rollout_of(model, ROLLOUT_S, data.rate_hz)
     data_period, period_from = data_period_of(case)
-    report = rollout_report(
-        rollout,
-        poses,
-        rollout_latent=latent,
-        data_latent=model.latent_,
-        data_period=data_period if np.isfinite(data_period) else None,
-    )
+    verdict = judge_cycle(model, poses, data.rate_hz, data_period)
+    report, rollout = verdict.report, verdict.poses
     tail = rollout[len(rollout) // 2 :]
     moving = moving_joints(poses)
     per_joint = np.ptp(tail, axis=0)[moving] / np.ptp(poses, axis=0)[moving]
     decay_s = seconds_until_decay(rollout, poses, data.rate_hz)
     objective = model.objective()
-    cycle_amplitude = data_cycle_amplitude(poses, data_period)
-    cycle_amplitude_ratio = report["amplitude_ratio"] / cycle_amplitude
-    keeps_cycle = bool(
-        report["settles"]
-        and abs(report["period_ratio"] - 1.0) <= PERIOD_TOLERANCE
-        and cycle_amplitude_ratio >= MIN_AMPLITUDE_RATIO
-    )
+    cycle_amplitude = verdict.data_cycle_amplitude
+    cycle_amplitude_ratio = verdict.cycle_amplitude_ratio
+    keeps_cycle = verdict.keeps_cycle
     keeps_cycle_full_range = keeps_cycle and report["amplitude_ratio"] >= MIN_AMPLITUDE_RATIO
     say(
         f"{case.name}: fitted in {format_duration(fit_s)}; L {objective:.6g}, "

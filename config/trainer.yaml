@@ -50,6 +50,9 @@ trainer:
     # velocity's and the ridge AR's, per horizon, weights fitted by five blocked folds
     # of cross-validation (five more fits); none: the GPDM's alone (the paper's).
     correction: stacked
+    # true: where the fit's mean rollout (what generate mode publishes) does not keep the
+    # training cycle, refit with more dynamics noise and keep the first refit that does.
+    cycle_check: true
     # true: refuse a bag with more than 1 % bad messages (NaN, malformed, outlier
     # stamps, ...); false: drop them and train on the good ones around them.
     strict: false

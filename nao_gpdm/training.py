@@ -18,6 +18,7 @@ the model file with its report is :mod:`nao_gpdm.training_report`.
 
 from __future__ import annotations
 
+import logging
 import time
 from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
@@ -26,9 +27,18 @@ from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
 from nao_gpdm.correction import DEFAULT_N_FOLDS, fit_correction
+from nao_gpdm.cycle import judge_cycle
 from nao_gpdm.exceptions import ParameterError
-from nao_gpdm.gpdm import DYNAMICS_ORDERS, DYNAMICS_SCHEDULES, GPDM, OPTIMIZERS, FitProgress
+from nao_gpdm.gpdm import (
+    DYNAMICS_ORDERS,
+    DYNAMICS_SCHEDULES,
+    FIXED_DYNAMICS,
+    GPDM,
+    OPTIMIZERS,
+    FitProgress,
+)
 from nao_gpdm.joints import DEFAULT_JOINT_NAMES
+from nao_gpdm.latent_kernels import DynamicsKernel
 from nao_gpdm.posterior import APPROXIMATIONS
 from nao_gpdm.reduction import REDUCTION_NAMES
 from nao_gpdm.reporting import format_duration
@@ -71,6 +81,12 @@ PRODUCT_DYNAMICS_ORDER = 2
 CORRECTIONS = ("stacked", "none")
 #: Folds of the stacked correction's blocked cross-validation (each one more fit).
 CORRECTION_FOLDS = DEFAULT_N_FOLDS
+#: The dynamics noise variances (alpha4) the cycle check's refits start from and, with
+#: the anneal or fixed schedule, hold (instead of Wang, Fleet & Hertzmann's 2e-6), in
+#: this order; the first whose rollout keeps the cycle is kept (:func:`train`).
+CYCLE_REFIT_NOISES: tuple[float, ...] = (1e-4, 3e-4, 1e-3)
+
+log = logging.getLogger(__name__)
 #: ``TrainingConfig.reduction_params`` when not given, resolved on creation to
 #: :func:`product_reduction_params` of the configuration's reduction.
 _PRODUCT_PARAMS: Mapping[str, Any] = MappingProxyType({})
@@ -86,6 +102,7 @@ PAPER_FIELDS: Mapping[str, Any] = MappingProxyType(
         "correction": "none",
         "optimizer": "L-BFGS-B-bounded",
         "n_restarts": 2,
+        "cycle_check": False,
     }
 )
 
@@ -132,7 +149,12 @@ class TrainingConfig:
     - ``dynamics_schedule="anneal"``: the dynamics hyper-parameters held at Wang, Fleet &
       Hertzmann's values for the first half of the fit;
     - ``correction="stacked"``: the published predictions are the stacked correction of
-      :mod:`nao_gpdm.correction` (five more fits, on blocked folds of the training frames).
+      :mod:`nao_gpdm.correction` (five more fits, on blocked folds of the training frames);
+    - ``cycle_check=True``: where the fit's mean rollout (what generate mode publishes)
+      does not keep the training cycle (:func:`nao_gpdm.cycle.judge_cycle`), up to three
+      refits with more dynamics noise (:data:`CYCLE_REFIT_NOISES`), the first whose
+      rollout does kept (:func:`train`). On the recordings the project has, only the
+      shipped lateral walk's fit fails the check; its first refit keeps the cycle.
 
     Measured with ``benchmarks/predict_quality.py --sim --n-outer 30`` on the ten
     recordings the project has, at 1-10 steps, the (recording, horizon) pairs where the
@@ -141,8 +163,9 @@ class TrainingConfig:
     1.45; the previous defaults (kernel PCA, first order, floors, anneal) 18 of 40, 1.10,
     3.3, with the correction 36 of 40, 0.86; the paper's model 5 of 40, 2.15, 14.5. The
     mean rollout (``benchmarks/generate.py``) keeps the recorded cycle (period within 5 %,
-    amplitude at least 0.8 of one recorded cycle's) on 5 of 6 recordings against 2 of 6
-    for the previous defaults; the shipped lateral walk's dies after 3.6 s.
+    amplitude at least 0.8 of one recorded cycle's) on 6 of 6 recordings (the shipped
+    lateral walk's after the cycle check's refit; without it the rollout dies after
+    3.6 s) against 2 of 6 for the previous defaults.
     :data:`PRODUCT_REDUCTION_PARAMS`, :data:`PRODUCT_PCA_PARAMS` and
     :data:`PRODUCT_JOINT_NOISE_FLOOR` are the defaults the command line and the trainer
     node merge their options into (:func:`with_product_floors`).
@@ -171,6 +194,7 @@ class TrainingConfig:
     approximation: str = "exact"
     inducing_points: int = 100
     correction: str = "stacked"
+    cycle_check: bool = True
 
     def __post_init__(self) -> None:
         def fail(name: str, message: str) -> None:
@@ -218,6 +242,7 @@ class TrainingConfig:
         least = max(3, self.n_components + 1)
         set_("n_frames", check_int("n_frames", self.n_frames, least, error=TrainingConfigError))
         set_("balanced", check_bool("balanced", self.balanced, error=TrainingConfigError))
+        set_("cycle_check", check_bool("cycle_check", self.cycle_check, error=TrainingConfigError))
         set_(
             "joint_noise_floor",
             check_real(
@@ -409,9 +434,12 @@ def train(
     progress: Callable[[TrainingProgress], None] | None = None,
     threads: int | None = None,
 ) -> GPDM:
-    """Fit the (B-)GPDM of ``config`` (default ``data.config``) to ``data.sequences``,
-    then (``config.correction == "stacked"``) its stacked correction
-    (:func:`nao_gpdm.correction.fit_correction`, :data:`CORRECTION_FOLDS` more fits).
+    """Fit the (B-)GPDM of ``config`` (default ``data.config``) to ``data.sequences``;
+    with ``config.cycle_check``, where its mean rollout does not keep the training cycle,
+    refit with more dynamics noise (:func:`_keep_the_cycle`); then
+    (``config.correction == "stacked"``) the kept model's stacked correction
+    (:func:`nao_gpdm.correction.fit_correction`, :data:`CORRECTION_FOLDS` more fits of
+    the kept model's configuration).
 
     ``progress`` is called after each outer iteration of every fit with a
     :class:`TrainingProgress` (its ``stage`` says which fit); an exception it raises
@@ -448,18 +476,65 @@ def train(
             model.set_params(threads=threads)
         return model
 
-    model = make_model("fit")
-    model.fit(data.sequences, data.joint_names)
-    # The callback is for this run only; a saved or reused model must not call it.
-    model.callback = None
+    def fitted(stage: str, dynamics: DynamicsKernel | None = None) -> GPDM:
+        model = make_model(stage)
+        model.set_params(dynamics_kernel=dynamics)
+        model.fit(data.sequences, data.joint_names)
+        # The callback is for this run only; a saved or reused model must not call it.
+        model.callback = None
+        return model
+
+    model = fitted("fit")
+    if config.cycle_check:
+        model = _keep_the_cycle(model, data, fitted)
     if config.correction == "stacked":
         folds = iter(range(1, CORRECTION_FOLDS + 1))
+        dynamics = model.dynamics_kernel  # the folds fit what was kept
 
         def fold_model() -> GPDM:
-            return make_model(f"correction fold {next(folds)}/{CORRECTION_FOLDS}")
+            fold = make_model(f"correction fold {next(folds)}/{CORRECTION_FOLDS}")
+            fold.set_params(dynamics_kernel=dynamics)
+            return fold
 
         # the weights are fitted on passes over frames each fold's model never saw
         model.correction_ = fit_correction(
             data.sequences, fold_model, data.joint_names, n_folds=CORRECTION_FOLDS
         )
+    return model
+
+
+def _keep_the_cycle(
+    model: GPDM, data: TrainingData, fitted: Callable[[str, DynamicsKernel | None], GPDM]
+) -> GPDM:
+    """``model``, or where its mean rollout does not keep the training cycle (the first
+    sequence's, :func:`nao_gpdm.cycle.judge_cycle`) the first refit from the dynamics
+    noises :data:`CYCLE_REFIT_NOISES` whose rollout does; ``model`` when none does or
+    the training frames show no period.
+
+    Why: generate mode publishes this rollout, and a fit whose latent nearly stops
+    where the motion pauses (the shipped lateral walk stops in double support twice a
+    cycle) has a mean map that cannot set off again, so the robot is driven into a
+    held pose. A larger dynamics noise held through the anneal keeps the latent moving
+    there. As a default for every fit it lost other recordings (README), so it is only
+    tried where the default fails, and judged by the same test.
+    """
+    first = judge_cycle(model, data.sequences[0], data.rate_hz)
+    if not first.periodic or first.keeps_cycle:
+        return model
+    log.info("the fit's mean rollout %s; refitting with more dynamics noise", first.summary())
+    for index, noise in enumerate(CYCLE_REFIT_NOISES, 1):
+        held = FIXED_DYNAMICS
+        dynamics = DynamicsKernel(
+            held["alpha1"], held["alpha2"], held["alpha3"], noise, noise_floor=model.noise_floor
+        )
+        stage = f"cycle refit {index}/{len(CYCLE_REFIT_NOISES)}"
+        candidate = fitted(stage, dynamics)
+        verdict = judge_cycle(candidate, data.sequences[0], data.rate_hz)
+        log.info("%s (dynamics noise %g): the rollout %s", stage, noise, verdict.summary())
+        if verdict.keeps_cycle:
+            return candidate
+    log.warning(
+        "no refit's mean rollout keeps the training cycle either: keeping the first fit "
+        "(generate mode will hold a pose where its rollout dies)"
+    )
     return model

@@ -104,6 +104,11 @@ def evaluate_training(model: GPDM, data: TrainingData, k: int = PREDICTION_K) ->
             "reduction": model.reduction,
             "dynamics_weight": float(model.dynamics_weight_),
             "objective_history": [float(v) for v in model.objective_history_],
+            # set by the trainer's cycle check only (TrainingConfig has no dynamics kernel):
+            # the dynamics noise the kept refit started from, None for the first fit
+            "cycle_refit_noise": None
+            if model.dynamics_kernel is None
+            else float(model.dynamics_kernel.as_dict()["alpha4"]),
         }
     )
     report["joint_names"] = list(data.joint_names)
@@ -343,8 +348,10 @@ def format_report(name: str, report: dict) -> str:
                 f"AR(1); below 1 beats them all) by steps ahead: {cells}"
             )
     ro = report["rollout"]
+    refit = report.get("training", {}).get("cycle_refit_noise")
     lines.append(
         f"  rollout: settles {ro['settles']}, period ratio {num(ro['period_ratio'], '.3f')}, "
         f"amplitude ratio {num(ro['amplitude_ratio'], '.3f')}"
+        + ("" if refit is None else f" (the cycle check's refit, dynamics noise {refit:g})")
     )
     return "\n".join(lines)

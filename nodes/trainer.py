@@ -42,6 +42,9 @@ same without ROS). A job, not a server: it loads, fits, writes the model file an
   ``sparse``, both GPs through ``inducing_points`` inducing inputs (O(N M^2), for long
   recordings; ``nao_gpdm.sparse``).
 - ``inducing_points`` (int, default 100): M, with ``approximation: sparse``.
+- ``cycle_check`` (bool, default true): where the fit's mean rollout (what generate mode
+  publishes) does not keep the training cycle, refit with more dynamics noise and keep
+  the first refit whose rollout does (``nao_gpdm.training.train``).
 - ``strict`` (bool, default false): refuse a bag with more than 1 % bad messages
   (NaN/inf or out-of-range positions, malformed, duplicate or outlier stamps) instead
   of dropping them and training on the good ones around them
@@ -195,6 +198,11 @@ class TrainerNode(Node):
             TrainingConfig.correction,
             d(description="stacked | none: the stacked joint-space correction of the predictions"),
         )
+        declare(
+            "cycle_check",
+            TrainingConfig.cycle_check,
+            d(description="refit a model whose mean rollout does not keep the training cycle"),
+        )
         declare("strict", False, d(description="refuse bags with > 1% bad messages"))
         declare("wait_for_subscribers", 0, d(description="/diagnostics subscribers to wait for"))
         declare("wait_for_subscribers_timeout", 5.0, d(description="s to wait for them"))
@@ -256,6 +264,7 @@ class TrainerNode(Node):
             approximation=value("approximation"),
             inducing_points=value("inducing_points"),
             correction=value("correction"),
+            cycle_check=value("cycle_check"),
         )
         self.strict = value("strict")
         if not isinstance(self.strict, bool):

@@ -501,24 +501,3 @@ def test_the_benchmarks_decay_time_of_known_cycles(generate_bench) -> None:
     # Diverged (NaN from 30 s): it died when it ran off.
     diverged = np.where(t[:, None] < 30.0, cycle, np.nan)
     assert decay(diverged, data, rate) == pytest.approx(30.0)
-
-
-def test_the_benchmarks_cycle_amplitude_of_known_recordings(generate_bench) -> None:
-    cycle_amplitude = generate_bench.data_cycle_amplitude
-    t = np.arange(400) / 25.0
-    steady = np.column_stack([np.sin(2 * np.pi * t), np.cos(2 * np.pi * t)])  # 25 frames
-    assert cycle_amplitude(steady, 25.0) == pytest.approx(1.0, abs=0.01)
-    # Every other cycle at half the amplitude: a one-cycle window spans half the range
-    # or (straddling both) three quarters; the median of those windows is what one
-    # repeated cycle can reach.
-    gain = np.where((t // 1.0) % 2 == 0, 1.0, 0.5)[:, None]
-    varying = steady * gain
-    windows = [
-        np.mean(np.ptp(varying[s : s + 25], axis=0) / np.ptp(varying, axis=0))
-        for s in range(len(varying) - 24)
-    ]
-    assert cycle_amplitude(varying, 25.0) == pytest.approx(np.median(windows))
-    assert 0.5 <= cycle_amplitude(varying, 25.0) < 0.9
-    # No period (or one longer than the recording): nothing to compare, 1.
-    assert cycle_amplitude(steady, math.nan) == 1.0
-    assert cycle_amplitude(steady[:20], 25.0) == 1.0

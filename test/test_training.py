@@ -136,6 +136,7 @@ def test_defaults_are_the_papers_setup_with_the_products_departures():
         correction="none",
         optimizer="L-BFGS-B-bounded",
         n_restarts=2,
+        cycle_check=False,
     )
     assert (config.optimizer, paper.optimizer) == ("L-BFGS-B", "L-BFGS-B-bounded")
     assert (config.n_restarts, paper.n_restarts) == (0, 2)

@@ -36,6 +36,7 @@ OPTION_FOR_FIELD = {
     "approximation": "--approximation",
     "inducing_points": "--inducing-points",
     "correction": "--correction",
+    "cycle_check": "--cycle-check",
 }
 
 
@@ -95,6 +96,14 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
         "predictors', weights fitted by blocked cross-validation (five more fits); none: "
         f"the GPDM's alone (default: {TrainingConfig.correction}, with --paper "
         f"{PAPER_FIELDS['correction']})",
+    )
+    group.add_argument(
+        "--cycle-check",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="refit, with more dynamics noise, a model whose mean rollout does not keep the "
+        "training cycle (what generate mode publishes; nao_gpdm.cycle) (default: on, with "
+        "--paper off)",
     )
     group.add_argument(
         "--dynamics-schedule",
@@ -250,6 +259,7 @@ def config_from_args(args: argparse.Namespace, joint_names: tuple[str, ...] | No
             approximation=args.approximation,
             inducing_points=args.inducing_points,
             correction=chosen("correction"),
+            cycle_check=chosen("cycle_check"),
         )
     except TrainingConfigError as exc:
         raise ParameterError(OPTION_FOR_FIELD.get(exc.field, exc.field), exc.reason) from None

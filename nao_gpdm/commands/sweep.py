@@ -129,6 +129,8 @@ def model_options(config: TrainingConfig, strict: bool = False) -> list[str]:
                 words += [option, f"{key}={value_text(item)}"]
         elif name == "balanced":
             words += [option, "bgpdm" if value else "gpdm"]
+        elif name == "cycle_check":
+            words.append(option if value else f"--no-{option[2:]}")
         elif name in ("joint_noise_floor", "dynamics_schedule"):
             if not paper:  # --paper sets both
                 words += [option, repr(value or 0.0) if name == "joint_noise_floor" else value]
