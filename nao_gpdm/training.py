@@ -87,6 +87,7 @@ CORRECTION_FOLDS = DEFAULT_N_FOLDS
 CYCLE_REFIT_NOISES: tuple[float, ...] = (1e-4, 3e-4, 1e-3)
 
 log = logging.getLogger(__name__)
+
 #: ``TrainingConfig.reduction_params`` when not given, resolved on creation to
 #: :func:`product_reduction_params` of the configuration's reduction.
 _PRODUCT_PARAMS: Mapping[str, Any] = MappingProxyType({})
@@ -153,15 +154,22 @@ class TrainingConfig:
     - ``cycle_check=True``: where the fit's mean rollout (what generate mode publishes)
       does not keep the training cycle (:func:`nao_gpdm.cycle.judge_cycle`), up to three
       refits with more dynamics noise (:data:`CYCLE_REFIT_NOISES`), the first whose
-      rollout does kept (:func:`train`). On the recordings the project has, only the
-      shipped lateral walk's fit fails the check; its first refit keeps the cycle.
+      rollout does kept (:func:`train`). Of the six recordings of
+      ``benchmarks/generate.py`` only the shipped lateral walk's fit fails the check; its
+      first refit keeps the cycle. Of the four sim-recorded ones, at I=50, the hand wave's
+      third refit keeps it, the Webots walk's and side step's refits do not (the first
+      fits stay).
 
     Measured with ``benchmarks/predict_quality.py --sim --n-outer 30`` on the ten
     recordings the project has, at 1-10 steps, the (recording, horizon) pairs where the
     predictions beat every simple predictor, the geometric-mean skill and the worst: the
-    defaults 39 of 40, 0.81, 1.06; the same GPDM without the correction 25 of 40, 0.92,
-    1.45; the previous defaults (kernel PCA, first order, floors, anneal) 18 of 40, 1.10,
-    3.3, with the correction 36 of 40, 0.86; the paper's model 5 of 40, 2.15, 14.5. The
+    defaults 39 of 40, 0.81, 1.06 before the cycle check, 32 of 40, 0.82, 1.33 with it (at
+    I=30 the sim walk's fit fails the check and its refit predicts worse; at the
+    defaults' I=50 that fit keeps its cycle, and the defaults get 38 of 40, 0.80, 1.06
+    with the check and without it, 52 and 50 of 60 pairs at 1-50 steps); the same GPDM
+    without the correction 25 of 40, 0.92, 1.45; the previous defaults (kernel PCA, first
+    order, floors, anneal) 18 of 40, 1.10, 3.3, with the correction 36 of 40, 0.86; the
+    paper's model 5 of 40, 2.15, 14.5. The
     mean rollout (``benchmarks/generate.py``) keeps the recorded cycle (period within 5 %,
     amplitude at least 0.8 of one recorded cycle's) on 6 of 6 recordings (the shipped
     lateral walk's after the cycle check's refit; without it the rollout dies after

@@ -18,7 +18,10 @@ import os
 import shutil
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from nao_gpdm.training import TrainingConfig
 
 # Held-out frames start after the training window; the replay skips to them.
 TRAIN_FRAMES = 500
@@ -52,6 +55,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--jobs", type=int, default=0, help="training processes (0: one per core)")
     parser.set_defaults(func=run)
+
+
+def _model_text(config: TrainingConfig) -> str:
+    """What the demo trains, from the configuration (the trainer's defaults but I and L)."""
+    model = "B-GPDM" if config.balanced else "GPDM"
+    return (
+        f"the trainer's default {model} ({config.reduction} initialisation, "
+        f"{config.n_components}-D, order-{config.dynamics_order} dynamics, I={config.n_outer}, "
+        f"L={config.n_inner}, {config.correction} correction, cycle check "
+        f"{'on' if config.cycle_check else 'off'})"
+    )
 
 
 def _train_one(bag: str, model_path: str, config_fields: dict[str, Any]) -> dict[str, Any]:
@@ -168,9 +182,11 @@ def run(args: argparse.Namespace) -> int:
         "n_outer": args.iterations,
         "n_inner": args.inner,
     }
+    from nao_gpdm.training import TrainingConfig
+
+    model_text = _model_text(TrainingConfig(**config_fields))
     print(
-        f"== training B-GPDM (RBF-HT set A, I={args.iterations}, L={args.inner}) on the first "
-        f"{args.train_frames} frames of {len(bags)} bags",
+        f"== training {model_text} on the first {args.train_frames} frames of {len(bags)} bags",
         flush=True,
     )
     trained = _train_all(bags, out, config_fields, args.jobs)
@@ -210,7 +226,7 @@ def run(args: argparse.Namespace) -> int:
     elapsed = time.perf_counter() - start
     (out / "summary.md").write_text(
         "# nao_gpdm demo\n\n"
-        f"B-GPDM (RBF-HT set A kernel PCA, 3-D, I={args.iterations}, L={args.inner}) trained "
+        f"{model_text[0].upper()}{model_text[1:]} trained "
         f"on the first {args.train_frames} frames of each bag; the rest replayed at its "
         "recorded rate through player -> predictor -> recorder (separate processes, "
         "loopback DDS). RMSE over all joints of the predictions received, against the "
