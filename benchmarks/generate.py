@@ -23,9 +23,12 @@ rollout's latent against the training latent:
 - ``seconds_until_decay``: when the motion died (:func:`seconds_until_decay`); null
   when it still moves after the 60 s;
 - ``data_cycle_amplitude``: what one recorded cycle reaches of the training range
-  (:func:`nao_gpdm.cycle.data_cycle_amplitude`); ``cycle_amplitude_ratio``: ``amplitude_ratio`` over it;
+  (:func:`nao_gpdm.cycle.data_cycle_amplitude`); ``cycle_amplitude_ratio``:
+  ``amplitude_ratio`` over it;
 - ``keeps_cycle``: settles with a period ratio within 0.95-1.05 and a cycle amplitude
-  ratio of at least 0.8 (issue #11's goal, against one recorded cycle);
+  ratio of at least 0.8 (issue #11's goal, against one recorded cycle;
+  :func:`nao_gpdm.cycle.judge_cycle`, the test the trainer's cycle check refits by, so a
+  configuration with ``cycle_check`` on is judged after its refits);
   ``keeps_cycle_full_range``: the same with ``amplitude_ratio`` (against the whole
   training range, the measure before one recorded cycle was), kept to compare.
 

@@ -123,7 +123,7 @@ class CycleVerdict:
         if not self.periodic:
             return "the training frames show no period"
         if not report["bounded"]:
-            return "the rollout runs off the training latents"
+            return "the rollout runs off (beyond the training latents or poses)"
         return (
             f"{'keeps' if self.keeps_cycle else 'does not keep'} the cycle: period ratio "
             f"{report['period_ratio']:.3f}, amplitude {self.cycle_amplitude_ratio:.2f} of "
