@@ -51,10 +51,11 @@ unbalanced, from the PCA of the raw angles: measured to settle on the older ship
 walk with period ratio 0.998, amplitude 0.877), the floors, ``paper_gpdm`` (the
 paper's, unbalanced) and the dynamics schedules ``fixed_dynamics``, ``anneal`` and
 ``floors_anneal`` (:class:`nao_gpdm.gpdm.GPDM`'s ``dynamics_schedule``).
-``--quick``: I=5, L=5, two cases, a smoke run.
+``--quick``: I=5, L=5, two cases, a smoke run. ``--sim``: also the four sim
+recordings of ``predict_quality.py --sim`` (``_sim_cases.py``).
 Progress goes to stderr. One BLAS thread; no ROS process is started.
 
-Usage: ``python benchmarks/generate.py [--quick] [--config NAME]``.
+Usage: ``python benchmarks/generate.py [--quick] [--config NAME] [--sim]``.
 """
 
 from __future__ import annotations
@@ -249,6 +250,12 @@ def main(argv: Sequence[str] | None = None) -> None:
     parser.add_argument(
         "--config", choices=CONFIGS, default="default", help="the model configuration (default)"
     )
+    parser.add_argument(
+        "--sim",
+        action="store_true",
+        help="also the sim recordings (predict_quality.py's: the shipped ones, and the Webots "
+        "motions recorded through the sim over loopback DDS, cached after the first run)",
+    )
     args = parser.parse_args(argv)
     config = model_config(args.config)
     outer, inner = QUICK_ITERATIONS if args.quick else (config.n_outer, config.n_inner)
@@ -261,6 +268,10 @@ def main(argv: Sequence[str] | None = None) -> None:
             replace(case, name="cmu:07_01") if case.name.startswith("cmu:") else case
             for case in load_cases(config, args.quick)
         ]
+        if args.sim:
+            from _sim_cases import sim_cases
+
+            cases += sim_cases(config, quick=args.quick)
         results = [run_case(case, _stderr) for case in cases]
         known = {_config_key(c): r["objective"] for c, r in zip(cases, results)}
         walk = walk_forward_objectives(
