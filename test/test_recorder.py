@@ -183,7 +183,11 @@ def test_sigkill_then_recover_keeps_all_but_the_last_flush_interval(tmp_path: Pa
         for trial, delay in enumerate(delays):
             bag = tmp_path / f"killed_{trial}"
             with ros_process(_recorder(bag), domain, f"recorder {trial}") as recorder:
-                recorder.wait_for_line("receiving /joint_states")
+                # After earlier recorders were SIGKILLed the first message once took over
+                # 20 s to come (in CI; presumably until the publisher's DDS participant
+                # dropped the killed ones at their lease's end): waiting longer costs
+                # nothing when it comes at once.
+                recorder.wait_for_line("receiving /joint_states", timeout=60.0)
                 time.sleep(delay)
                 kill_ns = time.time_ns()
                 recorder.popen.send_signal(signal.SIGKILL)
