@@ -90,12 +90,13 @@ def mean_rollout(model: GPDM, seconds: float, rate_hz: float) -> tuple[np.ndarra
     start = model.latent_[:order]
     steps = int(round(seconds * rate_hz)) - (order - 1)
     with np.errstate(over="ignore", invalid="ignore"):  # divergence is a result here
-        latent = model.rollout(start, steps)
+        # one pass gives the latents and their restored poses (GPDM.rollout is this call
+        # without the poses)
+        latent, poses = model.latent_filter(horizon=1).generate(start, steps)
         if order > 1:
             latent = np.vstack([start[:-1], latent])
-        finite = np.all(np.isfinite(latent), axis=1)
-        poses = np.full((len(latent), model.posterior_.n_joints), np.nan)
-        poses[finite] = model.latent_to_pose(latent[finite])
+            poses = np.vstack([model.latent_to_pose(start[:-1]), poses])
+        poses[~np.all(np.isfinite(latent), axis=1)] = np.nan
     return latent, poses
 
 

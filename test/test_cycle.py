@@ -40,11 +40,12 @@ class _Rollout:
         self.posterior_ = SimpleNamespace(dynamics_order=1, n_joints=training_poses.shape[1])
         self._trajectory = trajectory
 
-    def rollout(self, start: np.ndarray, n_steps: int) -> np.ndarray:
-        return self._trajectory(np.arange(n_steps + 1) / RATE_HZ)
+    def latent_filter(self, horizon: int) -> SimpleNamespace:
+        return SimpleNamespace(generate=self._generate)
 
-    def latent_to_pose(self, latent: np.ndarray) -> np.ndarray:
-        return latent
+    def _generate(self, start: np.ndarray, n_steps: int) -> tuple[np.ndarray, np.ndarray]:
+        path = self._trajectory(np.arange(n_steps + 1) / RATE_HZ)
+        return path, path.copy()
 
 
 def test_cycle_amplitude_of_known_recordings() -> None:
