@@ -530,8 +530,8 @@ def _keep_the_cycle(
     if not first.periodic or first.keeps_cycle:
         return model
     log.info("the fit's mean rollout %s; refitting with more dynamics noise", first.summary())
+    held = FIXED_DYNAMICS
     for index, noise in enumerate(CYCLE_REFIT_NOISES, 1):
-        held = FIXED_DYNAMICS
         dynamics = DynamicsKernel(
             held["alpha1"], held["alpha2"], held["alpha3"], noise, noise_floor=model.noise_floor
         )

@@ -348,7 +348,7 @@ def format_report(name: str, report: dict) -> str:
                 f"AR(1); below 1 beats them all) by steps ahead: {cells}"
             )
     ro = report["rollout"]
-    refit = report.get("training", {}).get("cycle_refit_noise")
+    refit = tr.get("cycle_refit_noise")  # evaluate_training's only
     lines.append(
         f"  rollout: settles {ro['settles']}, period ratio {num(ro['period_ratio'], '.3f')}, "
         f"amplitude ratio {num(ro['amplitude_ratio'], '.3f')}"
